@@ -1,0 +1,179 @@
+"""FAVIC fuzzy rule base (paper eq. 6–7), defined once as data: universes, grades, 49-rule table.
+
+Every other fuzzy module (the scikit-fuzzy reference, the fast loop evaluator, the docs) reads its
+numbers from here. The paper (eq. 6–7, Table 1) fixes only the structure — two inputs, two
+outputs, seven Gaussian grades, weighted-average defuzzification, output limits b_l = 30 and
+k_l = 50 — and the two principles of the rules. The choices it leaves open are made here:
+
+* δ_f = f_e − f_d ∈ [−6, +6] N: with the 6 N target and a pump that cannot press harder than
+  ~12 N, the measured force lies in [0, 12] N, so the error lies in [−6, +6] N.
+* δ_fc = dδ_f/dt ∈ [−60, +60] N/s: a full-universe change of the error in 0.1 s (20 samples at
+  200 Hz); faster rates occur only at impact and saturate on the edge grades.
+* Δb_f ∈ [−b_l, +b_l] and Δk_f ∈ [−k_l, +k_l] with b_l = 30, k_l = 50 (Table 1).
+* Seven Gaussian grades NB…PB evenly spaced over each universe (centres at the edges and every
+  1/6 of the range), sigma = ``width_frac`` × spacing = 0.5 × spacing: neighbours cross at
+  exp(−0.5) ≈ 0.61 of their peak, so inside the universes the nearest grade of each input fires
+  at ≥ 0.61 and the rule base never goes silent.
+* The rule table, with i, j ∈ {−3…+3} the grade indices of δ_f and δ_fc:
+  ΔB = sat(−i + 2j), ΔK = sat(−2i + j) (sat clips to −3…+3). While the force rises towards the
+  target (δ_f < 0, δ_fc > 0) it raises both damping and stiffness, braking the joint before it
+  overshoots — the mixed quadrant the paper's principles leave open, and the one that decides the
+  overshoot (DESIGN.md §2). In the same-sign quadrants it follows the principles where the two
+  inputs are of comparable size (both positive: larger b, smaller k; both negative: the reverse);
+  where one input dominates by a factor ≥ 2 the dominant input's own sign wins (see
+  ``PRINCIPLE_EXCEPTIONS``), but ΔB − ΔK always has the principle's sign.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+GRADES: tuple[str, ...] = ("NB", "NM", "NS", "Z", "PS", "PM", "PB")
+"""The seven linguistic grades, most negative first."""
+
+GRADE_INDEX: dict[str, int] = {name: k - 3 for k, name in enumerate(GRADES)}
+"""Grade name → signed index −3…+3 (NB = −3, Z = 0, PB = +3)."""
+
+N_GRADES = len(GRADES)
+
+
+@dataclass(frozen=True)
+class FuzzySpec:
+    """Universes and membership shapes of the FAVIC fuzzy system (paper eq. 6–7, Table 1).
+
+    Inputs: force error δ_f = f_e − f_d (N) and its rate δ_fc (N/s). Outputs: the damping and
+    stiffness corrections Δb_f and Δk_f added to b and k in eq. 7. Each variable carries the seven
+    ``GRADES`` as Gaussians evenly spaced over its universe with sigma = ``width_frac`` × spacing.
+    """
+
+    df_max_n: float = 6.0
+    """Half-range of the δ_f universe [−df_max_n, +df_max_n] (N)."""
+    dfc_max_n_s: float = 60.0
+    """Half-range of the δ_fc universe (N/s)."""
+    b_limit: float = 30.0
+    """b_l of Table 1: Δb_f ∈ [−b_l, +b_l] (damping units, N·s/rad)."""
+    k_limit: float = 50.0
+    """k_l of Table 1: Δk_f ∈ [−k_l, +k_l] (stiffness units, N/rad)."""
+    width_frac: float = 0.5
+    """Gaussian sigma as a fraction of the spacing between neighbouring grade centres."""
+    output_points: int = 201
+    """Samples of each output universe (defuzzification resolution)."""
+    input_points: int = 1201
+    """Samples of each input universe for scikit-fuzzy, which interpolates memberships linearly
+    between samples (the fast evaluator uses the exact Gaussian)."""
+
+    def __post_init__(self) -> None:
+        for name in ("df_max_n", "dfc_max_n_s", "b_limit", "k_limit", "width_frac"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"FuzzySpec.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.output_points < 3 or self.input_points < 3:
+            raise ValueError("FuzzySpec universes need at least 3 samples")
+
+    def half_ranges(self) -> tuple[float, float, float, float]:
+        """Half-ranges of (δ_f, δ_fc, Δb_f, Δk_f)."""
+        return (self.df_max_n, self.dfc_max_n_s, self.b_limit, self.k_limit)
+
+    @staticmethod
+    def centres(half_range: float) -> tuple[float, ...]:
+        """Centres of the seven grades on the universe [−half_range, +half_range]."""
+        step = half_range / 3.0
+        return tuple(k * step for k in range(-3, 4))
+
+    def sigma(self, half_range: float) -> float:
+        """Gaussian sigma on a universe of the given half-range (width_frac × spacing)."""
+        return self.width_frac * half_range / 3.0
+
+
+def sat(index: int) -> int:
+    """Clip a grade index to −3…+3."""
+    return max(-3, min(3, index))
+
+
+def delta_b_index(i: int, j: int) -> int:
+    """Output grade index of ΔB for δ_f grade index i and δ_fc grade index j: sat(−i + 2j)."""
+    return sat(-i + 2 * j)
+
+
+def delta_k_index(i: int, j: int) -> int:
+    """Output grade index of ΔK for δ_f grade index i and δ_fc grade index j: sat(−2i + j)."""
+    return sat(-2 * i + j)
+
+
+# Rows: δ_f grade NB…PB; columns: δ_fc grade NB…PB. Equal to delta_b_index / delta_k_index
+# (checked by tests/control/test_fuzzy.py); written out so the table can be read and reviewed.
+DELTA_B_TABLE: tuple[tuple[str, ...], ...] = (
+    ("NB", "NS", "PS", "PB", "PB", "PB", "PB"),  # δ_f NB
+    ("NB", "NM", "Z", "PM", "PB", "PB", "PB"),  # δ_f NM
+    ("NB", "NB", "NS", "PS", "PB", "PB", "PB"),  # δ_f NS
+    ("NB", "NB", "NM", "Z", "PM", "PB", "PB"),  # δ_f Z
+    ("NB", "NB", "NB", "NS", "PS", "PB", "PB"),  # δ_f PS
+    ("NB", "NB", "NB", "NM", "Z", "PM", "PB"),  # δ_f PM
+    ("NB", "NB", "NB", "NB", "NS", "PS", "PB"),  # δ_f PB
+)
+"""ΔB output grade for each (δ_f grade, δ_fc grade)."""
+
+DELTA_K_TABLE: tuple[tuple[str, ...], ...] = (
+    ("PB", "PB", "PB", "PB", "PB", "PB", "PB"),  # δ_f NB
+    ("PS", "PM", "PB", "PB", "PB", "PB", "PB"),  # δ_f NM
+    ("NS", "Z", "PS", "PM", "PB", "PB", "PB"),  # δ_f NS
+    ("NB", "NM", "NS", "Z", "PS", "PM", "PB"),  # δ_f Z
+    ("NB", "NB", "NB", "NM", "NS", "Z", "PS"),  # δ_f PS
+    ("NB", "NB", "NB", "NB", "NB", "NM", "NS"),  # δ_f PM
+    ("NB", "NB", "NB", "NB", "NB", "NB", "NB"),  # δ_f PB
+)
+"""ΔK output grade for each (δ_f grade, δ_fc grade)."""
+
+PRINCIPLE_EXCEPTIONS: frozenset[tuple[int, int]] = frozenset(
+    {(2, 1), (3, 1), (1, 2), (1, 3), (-2, -1), (-3, -1), (-1, -2), (-1, -3)}
+)
+"""Same-sign cells (i, j) where the literal principle (both > 0 → ΔB > Z and ΔK < Z; both < 0 →
+ΔB < Z and ΔK > Z) does not hold for one of the two outputs: one input is at least twice the
+other, and that output is Z or has the dominant input's sign. Pinned by a test."""
+
+
+def rules() -> list[tuple[str, str, str, str]]:
+    """The 49 rules as (δ_f grade, δ_fc grade, ΔB grade, ΔK grade), row-major."""
+    return [
+        (GRADES[r], GRADES[c], DELTA_B_TABLE[r][c], DELTA_K_TABLE[r][c])
+        for r in range(N_GRADES)
+        for c in range(N_GRADES)
+    ]
+
+
+def rule_index_arrays() -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Output grade positions 0…6 of ΔB and ΔK for the 49 rules, row-major (rule = 7·r + c)."""
+    b = tuple(GRADES.index(DELTA_B_TABLE[r][c]) for r in range(N_GRADES) for c in range(N_GRADES))
+    k = tuple(GRADES.index(DELTA_K_TABLE[r][c]) for r in range(N_GRADES) for c in range(N_GRADES))
+    return b, k
+
+
+def _markdown_table(title: str, table: tuple[tuple[str, ...], ...]) -> str:
+    head = f"| {title}: δ_f ↓ / δ_fc → | " + " | ".join(GRADES) + " |"
+    rule = "|---|" + "---|" * N_GRADES
+    rows = [f"| **{GRADES[r]}** | " + " | ".join(table[r]) + " |" for r in range(N_GRADES)]
+    return "\n".join([head, rule, *rows])
+
+
+def rules_markdown(spec: FuzzySpec | None = None) -> str:
+    """Render the spec and the two 7×7 rule tables as Markdown (for docs/CONTROL.md)."""
+    s = spec if spec is not None else FuzzySpec()
+    lines = [
+        "| variable | universe | grade centres | Gaussian sigma |",
+        "|---|---|---|---|",
+    ]
+    names = ("δ_f = f_e − f_d (N)", "δ_fc = dδ_f/dt (N/s)", "Δb_f", "Δk_f")
+    for name, half in zip(names, s.half_ranges(), strict=True):
+        centres = ", ".join(f"{c:g}" for c in s.centres(half))
+        lines.append(f"| {name} | [−{half:g}, +{half:g}] | {centres} | {s.sigma(half):g} |")
+    return "\n".join(
+        [
+            *lines,
+            "",
+            "ΔB = sat(−i + 2j), ΔK = sat(−2i + j); i, j = grade index (−3…+3) of δ_f, δ_fc.",
+            "",
+            _markdown_table("ΔB", DELTA_B_TABLE),
+            "",
+            _markdown_table("ΔK", DELTA_K_TABLE),
+            "",
+        ]
+    )

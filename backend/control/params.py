@@ -1,0 +1,103 @@
+"""Every controller and sequencer parameter in one settings object (paper Table 1 defaults).
+
+Units: impedance parameters act on the joint angle in rad against a contact force in N (the
+paper's Nm/rad with a unit lever); forces in N, angles in deg unless named ``_rad``; times in s.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from backend.control.fuzzy_rules import FuzzySpec
+
+
+class Strategy(str, Enum):
+    """The three force-control laws of the paper, and AVIC with FAVIC's largest damping."""
+
+    CIC = "cic"
+    AVIC = "avic"
+    FAVIC = "favic"
+    AVIC_HIGH_B = "avic_b110"  #: AVIC with b = b0 + b_l, the fuzzy loop's damping ceiling
+
+
+class ImpedanceParams(BaseModel):
+    """Impedance law parameters (eq. 2, 4, 5, 7; Table 1)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    m0: float = Field(0.5, gt=0, le=10, description="inertia, Nm/(rad s²)")
+    b0: float = Field(80.0, gt=0, le=1000, description="damping, Nm/(rad s)")
+    k0: float = Field(50.0, gt=0, le=1000, description="stiffness, Nm/rad")
+    lam_s: float = Field(0.01, gt=0, le=0.1, description="adaptation period λ, s")
+    sigma: float = Field(0.5, ge=0, le=5, description="damping renewal rate σ")
+    eta: float = Field(0.2, ge=0, le=5, description="stiffness renewal rate η")
+    b_l: float = Field(30.0, ge=0, le=200, description="fuzzy damping output limit")
+    k_l: float = Field(50.0, ge=0, le=200, description="fuzzy stiffness output limit")
+    b_min: float = Field(10.0, gt=0, description="floor on the varied damping (stability)")
+    k_min: float = Field(5.0, gt=0, description="floor on the varied stiffness (stability)")
+    rate_filter_s: float = Field(0.02, gt=0, le=1, description="δ_fc low-pass time constant")
+    fuzzy_df_max_n: float = Field(6.0, gt=0, le=50, description="δ_f universe half-range, N")
+    fuzzy_dfc_max_n_s: float = Field(60.0, gt=0, le=1000, description="δ_fc half-range, N/s")
+    fuzzy_width_frac: float = Field(0.5, gt=0, le=3, description="Gaussian σ / grade spacing")
+
+    def fuzzy_spec(self) -> FuzzySpec:
+        """The fuzzy system's universes and output limits (b_l, k_l) from these parameters."""
+        return FuzzySpec(
+            df_max_n=self.fuzzy_df_max_n,
+            dfc_max_n_s=self.fuzzy_dfc_max_n_s,
+            b_limit=self.b_l,
+            k_limit=self.k_l,
+            width_frac=self.fuzzy_width_frac,
+        )
+
+
+class PidParams(BaseModel):
+    """Inner cylinder-position PID (paper §4.3): stroke error in mm → valve volts about 5 V."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    kp: float = Field(3.5, ge=0, le=100, description="V/mm")
+    ki: float = Field(0.01, ge=0, le=100, description="V/(mm s)")
+    kd: float = Field(0.01, ge=0, le=10, description="V s/mm")
+    out_limit_v: float = Field(5.0, gt=0, le=5.0, description="|output| about the 5 V centre")
+
+
+class SequencerParams(BaseModel):
+    """Joint-by-joint fitting, hold supervision and retraction."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    target_n: float = Field(6.0, ge=3.0, le=8.0)
+    contact_threshold_n: float = Field(0.15, gt=0, le=2.0)
+    contact_samples: int = Field(3, ge=1, le=20)
+    contact_filter_s: float = Field(0.015, ge=0, le=0.2)
+    fast_speed_deg_s: float = Field(18.0, gt=0, le=60)
+    search_speed_deg_s: float = Field(1.0, gt=0, le=20)
+    #: the fast approach stops this far short of the expected contact angle (deg)
+    search_margin_deg: float = Field(2.0, ge=0, le=20)
+    reanchor_frac: float = Field(0.0, ge=0, le=1)
+    reanchor_offset_deg: float = Field(0.0, ge=-5, le=5)
+    lock_band_frac: float = Field(0.02, gt=0, le=0.2)
+    lock_dwell_s: float = Field(1.0, ge=0.05, le=10)
+    regulate_timeout_s: float = Field(3.0, gt=0, le=30)
+    #: after the timeout, a joint within ±this fraction of the target is locked where it is
+    accept_band_frac: float = Field(0.25, ge=0, le=0.5)
+    hold_band_n: float = Field(0.15, gt=0, le=2)
+    trim_band_n: float = Field(0.03, gt=0, le=1)
+    trim_dwell_s: float = Field(0.1, ge=0, le=5)
+    trim_timeout_s: float = Field(1.5, gt=0, le=30)
+    hold_filter_s: float = Field(0.1, gt=0, le=5)
+    retract_speed_deg_s: float = Field(15.0, gt=0, le=60)
+
+
+class ControlParams(BaseModel):
+    """The one settings object the control core reads."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    strategy: Strategy = Strategy.FAVIC
+    impedance: ImpedanceParams = ImpedanceParams()
+    pid: PidParams = PidParams()
+    sequencer: SequencerParams = SequencerParams()

@@ -1,0 +1,355 @@
+"""The fitting sequencer: joints 1 → 4 to the target force, supervised hold, retraction.
+
+Per joint (DESIGN.md §1, §2): APPROACH (position mode, fast, to ``search_margin_frac`` short of
+the expected contact angle) → SEARCH (position mode, slow, until contact: the feedback force —
+the minimum of the joint's sensor pair, P4 alone for joint 4 — above the contact threshold for
+``contact_samples`` samples) → REGULATE (the impedance law of the chosen strategy, with the
+reference re-anchored at the measured contact angle) → LOCKED once the low-passed force has
+stayed within ±``lock_band_frac`` of the target for ``lock_dwell_s``. A joint whose reference
+reaches the end of its range without contact aborts the fit ("no contact").
+
+HOLD: one proportional valve feeds all cylinders, so a locked joint cannot be regulated while
+another moves. The sequencer watches every locked joint's low-passed force and, when one leaves
+±``hold_band_n`` of the target, unlocks that one joint alone (the one furthest out), re-trims it
+with the same law from its measured state until it is within ±``trim_band_n`` for
+``trim_dwell_s`` (or ``trim_timeout_s`` passes), and locks it again.
+
+RETRACT: joints 4 → 1, each in position mode back to 0, then locked.
+Pure code: no clocks, no I/O — the caller passes each sensor frame and its time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from backend.control.fuzzy_fast import FastFuzzy
+from backend.control.impedance import ImpedanceLaw
+from backend.control.params import ControlParams
+from backend.control.pid import PositionPid
+from device.frames import JOINT_SENSORS, N_JOINTS, VALVE_CENTRE_V, SensorFrame
+from device.geometry import JOINT_RANGE_DEG, angle_to_stroke_mm
+
+DT_S = 0.005
+RETRACTED_MM = 0.5  #: a stroke below this counts as fully retracted
+
+
+class Phase(str, Enum):
+    """Where the sequencer is as a whole."""
+
+    IDLE = "idle"
+    FITTING = "fitting"
+    HOLDING = "holding"
+    RETRACTING = "retracting"
+    RETRACTED = "retracted"
+    ABORTED = "aborted"
+
+
+class JointPhase(str, Enum):
+    """Where one joint is."""
+
+    IDLE = "idle"
+    APPROACH = "approach"
+    SEARCH = "search"
+    REGULATE = "regulate"
+    LOCKED = "locked"
+    TRIM = "trim"
+    RETRACT = "retract"
+    STOWED = "stowed"
+
+
+@dataclass(slots=True)
+class Actuation:
+    """What the sequencer asks of the valve and the solenoids this sample."""
+
+    valve_v: float
+    solenoid_mask: int
+
+
+@dataclass(slots=True)
+class SeqEvent:
+    """Something a person or the audit trail should know: time (s), kind, joint, words."""
+
+    t_s: float
+    kind: str
+    joint: int | None
+    message: str
+
+
+class JointCtl:
+    """Per-joint control state."""
+
+    def __init__(self, joint: int, params: ControlParams, fuzzy: FastFuzzy | None) -> None:
+        self.joint = joint
+        self.law = ImpedanceLaw(params.strategy, params.impedance, fuzzy)
+        self.pid = PositionPid(params.pid)
+        self.phase = JointPhase.IDLE
+        self.ref_deg = 0.0  #: θ_r, the reference anchored at contact
+        self.cmd_deg = 0.0  #: θ_c, the commanded angle
+        self.force_f = 0.0  #: low-passed feedback force (N)
+        self.force_c = 0.0  #: lightly low-passed force for contact detection (N)
+        self.contact_count = 0
+        self.band_since: float | None = None
+        self.t_start: float | None = None  #: when the joint started to move (s)
+        self.t_contact: float | None = None
+        self.t_locked: float | None = None
+        self.t_phase = 0.0
+        self.angle = 0.0  #: last measured angle (deg)
+
+
+class FitSequencer:
+    """Drives one fit of the four joints; call :meth:`update` once per 5 ms sample."""
+
+    def __init__(
+        self,
+        params: ControlParams,
+        expected_contact_deg: tuple[float, ...] | None = None,
+        fuzzy: FastFuzzy | None = None,
+    ) -> None:
+        self.params = params
+        if fuzzy is None and params.strategy.value == "favic":
+            fuzzy = FastFuzzy(params.impedance.fuzzy_spec())
+        self.joints = [JointCtl(j + 1, params, fuzzy) for j in range(N_JOINTS)]
+        # without a prior fit, expect contact at half range and search from a quarter
+        self.expected_deg = tuple(expected_contact_deg or (r * 0.5 for r in JOINT_RANGE_DEG))
+        self.target_n = params.sequencer.target_n
+        self.phase = Phase.IDLE
+        self.active: int | None = None  #: joint (1–4) whose solenoid is open
+        self.events: list[SeqEvent] = []
+        self.abort_reason: str | None = None
+        self.t_fit_start: float | None = None
+        self.t_fitted: float | None = None
+        self.trims = 0
+
+    # -- commands ---------------------------------------------------------------------------
+    def start_fit(self, t_s: float, target_n: float | None = None) -> None:
+        """Begin fitting joint 1 (the target has been validated by the safety layer)."""
+        if target_n is not None:
+            self.target_n = target_n
+        self.phase = Phase.FITTING
+        self.t_fit_start = t_s
+        self._emit(t_s, "fit_started", None, f"fitting started, target {self.target_n:g} N")
+        self._begin_joint(1, t_s, None)
+
+    def start_retract(self, t_s: float) -> None:
+        """Retract joints 4 → 1 from wherever they are."""
+        self.phase = Phase.RETRACTING
+        for jc in self.joints:
+            if jc.phase is not JointPhase.STOWED:
+                jc.phase = JointPhase.LOCKED if jc.phase is not JointPhase.IDLE else jc.phase
+        self.active = None
+        self._emit(t_s, "retract_started", None, "retracting")
+        self._next_retract(t_s, None)
+
+    def abort(self, t_s: float, reason: str, joint: int | None = None) -> None:
+        """Stop fitting, say why, and retract."""
+        self.abort_reason = reason
+        self._emit(t_s, "fit_aborted", joint, reason)
+        self.start_retract(t_s)
+        self.phase = Phase.RETRACTING
+
+    # -- the 200 Hz step ----------------------------------------------------------------------
+    def update(self, frame: SensorFrame, t_s: float) -> Actuation:
+        """One sample: read the frame, advance the active joint, return the actuation."""
+        forces = self._joint_forces(frame)
+        sp = self.params.sequencer
+        a_lock = DT_S / (0.05 + DT_S)
+        # contact: noise (0.1–0.5 N rms) must not look like a touch, so the 3-sample test
+        # runs on a 15 ms low-pass of the feedback
+        a_contact = DT_S / (sp.contact_filter_s + DT_S)
+        a_hold = DT_S / (sp.hold_filter_s + DT_S)
+        for jc, f in zip(self.joints, forces, strict=True):
+            jc.angle = frame.angle_deg[jc.joint - 1]
+            if math.isfinite(f):
+                jc.force_c += a_contact * (f - jc.force_c)
+                a = a_hold if jc.phase in (JointPhase.LOCKED, JointPhase.TRIM) else a_lock
+                jc.force_f += a * (f - jc.force_f)
+        if self.active is None:
+            if self.phase is Phase.HOLDING:
+                self._maybe_trim(t_s)
+            if self.active is None:
+                return Actuation(VALVE_CENTRE_V, 0)
+        jc = self.joints[self.active - 1]
+        f = forces[jc.joint - 1]
+        if not math.isfinite(f):
+            # invalid feedback: hold still; the safety supervisor decides what happens next
+            return Actuation(VALVE_CENTRE_V, 1 << (jc.joint - 1))
+        angle = frame.angle_deg[jc.joint - 1]
+        stroke = frame.position_mm[jc.joint - 1]
+        self._advance(jc, f, angle, t_s)
+        if self.active is None or self.joints[self.active - 1] is not jc:
+            return Actuation(VALVE_CENTRE_V, 0)
+        s_ref = angle_to_stroke_mm(jc.joint, jc.cmd_deg)
+        valve = VALVE_CENTRE_V + jc.pid.update(s_ref - stroke, DT_S)
+        return Actuation(valve, 1 << (jc.joint - 1))
+
+    # -- internals ----------------------------------------------------------------------------
+    def _joint_forces(self, frame: SensorFrame) -> list[float]:
+        out = []
+        for idx in JOINT_SENSORS:
+            vals = [frame.force_n[i] for i in idx]
+            out.append(math.nan if any(v != v for v in vals) else min(vals))
+        return out
+
+    def _emit(self, t_s: float, kind: str, joint: int | None, msg: str) -> None:
+        self.events.append(SeqEvent(t_s, kind, joint, msg))
+
+    def _begin_joint(self, joint: int, t_s: float, angle: float | None) -> None:
+        jc = self.joints[joint - 1]
+        jc.phase = JointPhase.APPROACH
+        jc.t_start = t_s
+        jc.t_phase = t_s
+        jc.contact_count = 0
+        jc.band_since = None
+        jc.pid.reset()
+        jc.cmd_deg = jc.angle if angle is None else angle
+        self.active = joint
+        self._emit(t_s, "joint_started", joint, f"joint {joint} moving toward the body")
+
+    def _advance(self, jc: JointCtl, f: float, angle: float, t_s: float) -> None:
+        sp = self.params.sequencer
+        rng = JOINT_RANGE_DEG[jc.joint - 1]
+        ph = jc.phase
+        if ph in (JointPhase.APPROACH, JointPhase.SEARCH):
+            jc.contact_count = jc.contact_count + 1 if jc.force_c > sp.contact_threshold_n else 0
+            if jc.contact_count >= sp.contact_samples:
+                self._on_contact(jc, angle, t_s)
+                return
+            if ph is JointPhase.APPROACH:
+                pre = max(self.expected_deg[jc.joint - 1] - sp.search_margin_deg, 0.0)
+                jc.cmd_deg = min(jc.cmd_deg + sp.fast_speed_deg_s * DT_S, pre, rng)
+                if jc.cmd_deg >= pre - 1e-9:
+                    # hand over to the force loop in free space: the reference creeps on
+                    # toward the body and the impedance correction builds up (no adaptation
+                    # before contact, or it winds up)
+                    jc.phase = JointPhase.SEARCH
+                    jc.ref_deg = jc.cmd_deg
+                    jc.law.reset(0.0, 0.0)
+                    jc.law.integrate = False
+            else:
+                jc.ref_deg = min(jc.ref_deg + sp.search_speed_deg_s * DT_S, rng)
+                e = jc.law.update(f, self.target_n, DT_S)
+                jc.cmd_deg = min(max(jc.ref_deg - math.degrees(e), 0.0), rng)
+                if jc.ref_deg >= rng - 1e-9 or (jc.cmd_deg >= rng - 1e-9 and angle >= rng - 0.3):
+                    self.abort(
+                        t_s,
+                        f"no contact: joint {jc.joint} reached the end of its range without "
+                        "touching the body — the patient may not be in position",
+                        jc.joint,
+                    )
+        elif ph in (JointPhase.REGULATE, JointPhase.TRIM):
+            e = jc.law.update(f, self.target_n, DT_S)
+            jc.cmd_deg = min(max(jc.ref_deg - math.degrees(e), 0.0), rng)
+            band = (
+                sp.lock_band_frac * self.target_n if ph is JointPhase.REGULATE else sp.trim_band_n
+            )
+            dwell = sp.lock_dwell_s if ph is JointPhase.REGULATE else sp.trim_dwell_s
+            timeout = sp.regulate_timeout_s if ph is JointPhase.REGULATE else sp.trim_timeout_s
+            if abs(jc.force_f - self.target_n) <= band:
+                if jc.band_since is None:
+                    jc.band_since = t_s
+                if t_s - jc.band_since >= dwell - 1e-9:
+                    self._lock(jc, t_s)
+                    return
+            else:
+                jc.band_since = None
+            if t_s - jc.t_phase >= timeout:
+                accept = sp.accept_band_frac * self.target_n
+                if ph is JointPhase.TRIM or abs(jc.force_f - self.target_n) <= accept:
+                    # a law with a steady error (CIC) settles off target: lock it there if
+                    # that is still inside the acceptance band, and say so
+                    if ph is JointPhase.REGULATE:
+                        self._emit(
+                            t_s, "joint_off_target", jc.joint,
+                            f"joint {jc.joint} settled at {jc.force_f:.2f} N, not "
+                            f"{self.target_n:g} N; locked there",
+                        )
+                    self._lock(jc, t_s)
+                else:
+                    self.abort(
+                        t_s,
+                        f"joint {jc.joint} could not settle at {self.target_n:g} N within "
+                        f"{timeout:g} s",
+                        jc.joint,
+                    )
+        elif ph is JointPhase.RETRACT:
+            jc.cmd_deg = max(jc.cmd_deg - sp.retract_speed_deg_s * DT_S, 0.0)
+            if jc.cmd_deg <= 0.0 and angle <= 0.2 or t_s - jc.t_phase > 6.0:
+                jc.phase = JointPhase.STOWED
+                self.active = None
+                self._emit(t_s, "joint_retracted", jc.joint, f"joint {jc.joint} retracted")
+                self._next_retract(t_s, jc.joint)
+
+    def _on_contact(self, jc: JointCtl, angle: float, t_s: float) -> None:
+        came_from_search = jc.phase is JointPhase.SEARCH
+        jc.phase = JointPhase.REGULATE
+        jc.t_contact = t_s
+        jc.t_phase = t_s
+        sp = self.params.sequencer
+        if not came_from_search or sp.reanchor_frac > 0.0:
+            # anchor the reference at the measured contact angle (x̂_e, eq. 3), moved
+            # ``reanchor_frac`` of the way from where the search reference stands; the
+            # correction takes up the difference so the command does not jump
+            frac = 1.0 if not came_from_search else sp.reanchor_frac
+            jc.ref_deg = jc.ref_deg + frac * (angle + sp.reanchor_offset_deg - jc.ref_deg)
+            jc.law.e_rad = -math.radians(jc.cmd_deg - jc.ref_deg)
+        # the reference stops where the body was found; adaptation starts now
+        jc.law.integrate = True
+        jc.band_since = None
+        self._emit(t_s, "contact", jc.joint, f"joint {jc.joint} touched the body at {angle:.1f}°")
+
+    def _lock(self, jc: JointCtl, t_s: float) -> None:
+        was_trim = jc.phase is JointPhase.TRIM
+        jc.phase = JointPhase.LOCKED
+        jc.t_locked = t_s if not was_trim else jc.t_locked
+        self.active = None
+        if was_trim:
+            self._emit(t_s, "joint_retrimmed", jc.joint, f"joint {jc.joint} re-trimmed")
+            return
+        self._emit(t_s, "joint_fitted", jc.joint, f"joint {jc.joint} fitted at {jc.force_f:.2f} N")
+        if jc.joint < N_JOINTS:
+            self._begin_joint(jc.joint + 1, t_s, None)
+        else:
+            self.phase = Phase.HOLDING
+            self.t_fitted = t_s
+            for other in self.joints:
+                other.band_since = None
+            self._emit(t_s, "fitted", None, "all four joints fitted; holding")
+
+    def _maybe_trim(self, t_s: float) -> None:
+        sp = self.params.sequencer
+        worst: JointCtl | None = None
+        worst_dev = sp.hold_band_n
+        for jc in self.joints:
+            dev = abs(jc.force_f - self.target_n)
+            if jc.phase is JointPhase.LOCKED and dev > worst_dev:
+                worst, worst_dev = jc, dev
+        if worst is None:
+            return
+        worst.phase = JointPhase.TRIM
+        worst.t_phase = t_s
+        worst.band_since = None
+        worst.pid.reset()
+        worst.ref_deg = worst.cmd_deg = self._last_angle(worst)
+        worst.law.reset(0.0, 0.0)
+        worst.law.integrate = True
+        self.active = worst.joint
+        self.trims += 1
+
+    def _last_angle(self, jc: JointCtl) -> float:
+        return jc.angle
+
+    def _next_retract(self, t_s: float, done: int | None) -> None:
+        order = [j for j in range(N_JOINTS, 0, -1) if done is None or j < done]
+        for j in order:
+            jc = self.joints[j - 1]
+            if jc.phase is not JointPhase.STOWED and jc.phase is not JointPhase.IDLE:
+                jc.phase = JointPhase.RETRACT
+                jc.t_phase = t_s
+                jc.pid.reset()
+                self.active = j
+                return
+        self.active = None
+        self.phase = Phase.RETRACTED
+        self._emit(t_s, "retracted", None, "all joints retracted")

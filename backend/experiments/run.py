@@ -1,0 +1,138 @@
+"""One simulated fit: a strategy on a virtual patient, through the fitting sequencer.
+
+Records every 5 ms sample (true and measured forces, angles, references) and computes the
+per-joint metrics on the TRUE contact force (the sensors are noisy; the tissue is not).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from backend.control.fuzzy_fast import FastFuzzy
+from backend.control.fuzzy_rules import FuzzySpec
+from backend.control.metrics import JointMetrics, hold_metrics, joint_metrics
+from backend.control.params import ControlParams, Strategy
+from backend.control.sequencer import DT_S, FitSequencer, JointPhase, Phase
+from device.frames import JOINT_SENSORS, N_JOINTS, CommandFrame
+from device.sim.patients import VirtualPatient, total_bending_deg
+from device.sim.plant import PlantConfig, ShieldPlant
+from device.geometry import JOINT_RANGE_DEG
+
+
+def expected_contact_deg(bmi: float) -> tuple[float, ...]:
+    """What the sequencer expects without a prior fit of this patient: BMI → bending (§2.1)."""
+    frac = total_bending_deg(bmi) / sum(JOINT_RANGE_DEG)
+    return tuple(frac * r for r in JOINT_RANGE_DEG)
+
+
+@dataclass
+class FitRun:
+    """The record of one fit and its metrics."""
+
+    strategy: str
+    patient: str
+    t_s: np.ndarray
+    true_force_n: np.ndarray  #: (n, 7)
+    meas_force_n: np.ndarray  #: (n, 7)
+    angle_deg: np.ndarray  #: (n, 4)
+    cmd_deg: np.ndarray  #: (n, 4)
+    active: np.ndarray  #: (n,) joint whose solenoid is open, 0 for none
+    joints: list[JointMetrics]
+    hold: list[dict[str, float | None]] = field(default_factory=list)
+    outcome: str = "fitted"
+    abort_reason: str | None = None
+    t_fitted_s: float | None = None
+    trims: int = 0
+    max_sensor_n: float = 0.0
+
+    def joint_true_force(self, joint: int) -> np.ndarray:
+        """True feedback force of joint 1…4 (min of its sensor pair)."""
+        return self.true_force_n[:, list(JOINT_SENSORS[joint - 1])].min(axis=1)
+
+
+_FUZZY_CACHE: dict[FuzzySpec, FastFuzzy] = {}
+
+
+def shared_fuzzy(spec: FuzzySpec) -> FastFuzzy:
+    """One evaluator per fuzzy spec for the whole process: building the table takes ~0.4 s."""
+    if spec not in _FUZZY_CACHE:
+        _FUZZY_CACHE[spec] = FastFuzzy(spec)
+    return _FUZZY_CACHE[spec]
+
+
+def run_fit(
+    patient: VirtualPatient,
+    params: ControlParams,
+    plant_config: PlantConfig | None = None,
+    hold_s: float = 10.0,
+    max_fit_s: float = 20.0,
+) -> FitRun:
+    """Fit all four joints (shield already raised), hold ``hold_s`` seconds, return the record."""
+    cfg = plant_config or PlantConfig(start_raised=True)
+    plant = ShieldPlant(patient, cfg)
+    fuzzy = shared_fuzzy(params.impedance.fuzzy_spec()) if params.strategy is Strategy.FAVIC else None
+    seq = FitSequencer(params, expected_contact_deg(patient.bmi), fuzzy)
+    n_max = int((max_fit_s + hold_s) / DT_S) + 1
+    t = np.zeros(n_max)
+    tf = np.zeros((n_max, 7))
+    mf = np.zeros((n_max, 7))
+    ang = np.zeros((n_max, 4))
+    cmd = np.zeros((n_max, 4))
+    act = np.zeros(n_max, dtype=np.int8)
+    frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
+    seq.start_fit(plant.t_s)
+    n = 0
+    hold_end: float | None = None
+    for n in range(n_max):
+        now = plant.t_s
+        a = seq.update(frame, now)
+        t[n] = now
+        tf[n] = plant.true_force_n
+        mf[n] = frame.force_n
+        ang[n] = frame.angle_deg
+        cmd[n] = [jc.cmd_deg for jc in seq.joints]
+        act[n] = seq.active or 0
+        frame = plant.step(CommandFrame(a.valve_v, a.solenoid_mask, 0, False, (n + 1) & 0xFFFF))
+        if seq.phase is Phase.HOLDING and hold_end is None:
+            hold_end = now + hold_s
+        if seq.phase in (Phase.RETRACTING, Phase.RETRACTED, Phase.ABORTED):
+            break
+        if hold_end is not None and now >= hold_end:
+            break
+    n += 1
+    t, tf, mf, ang, cmd, act = t[:n], tf[:n], mf[:n], ang[:n], cmd[:n], act[:n]
+    target = seq.target_n
+    joints: list[JointMetrics] = []
+    for jc in seq.joints:
+        ft = tf[:, list(JOINT_SENSORS[jc.joint - 1])].min(axis=1)
+        start = jc.t_start if jc.t_start is not None else float(t[-1])
+        end = jc.t_locked if jc.t_locked is not None else float(t[-1])
+        joints.append(joint_metrics(t, ft, target, start, end))
+    hold: list[dict[str, float | None]] = []
+    if seq.t_fitted is not None:
+        for j in range(1, N_JOINTS + 1):
+            ft = tf[:, list(JOINT_SENSORS[j - 1])].min(axis=1)
+            hold.append(hold_metrics(t, ft, target, seq.t_fitted, float(t[-1])).as_dict())
+    outcome = "fitted" if seq.t_fitted is not None else "aborted"
+    locked = all(jc.phase in (JointPhase.LOCKED, JointPhase.TRIM) for jc in seq.joints)
+    if not locked and outcome == "fitted":
+        outcome = "aborted"
+    return FitRun(
+        strategy=params.strategy.value,
+        patient=patient.id,
+        t_s=t,
+        true_force_n=tf,
+        meas_force_n=mf,
+        angle_deg=ang,
+        cmd_deg=cmd,
+        active=act,
+        joints=joints,
+        hold=hold,
+        outcome=outcome,
+        abort_reason=seq.abort_reason,
+        t_fitted_s=seq.t_fitted,
+        trims=seq.trims,
+        max_sensor_n=float(tf.max()) if len(tf) else 0.0,
+    )

@@ -1,0 +1,82 @@
+"""Proportional valve and one double-acting cylinder behind its solenoid (DESIGN.md §3).
+
+Valve: 0–10 V, closed centre at 5 V, ±0.1 V deadband, spool as a first-order lag of 1.6 ms
+(~100 Hz). Its opening u ∈ [−1, 1] sets a free-piston flow velocity v_flow = u · V_FLOW_MAX ·
+√(p_supply / 120 kPa), shared among the cylinders whose solenoids are open.
+
+Cylinder (stroke s in mm, pressure force F_p in N = Δp · A): the trapped air is a spring of
+stiffness K_AIR = γ·p·A²/V, so Ḟ_p = K_AIR · (v_flow − ṡ); the piston is light next to the air
+spring and the tissue, so its motion is the force balance c·ṡ = F_p − F_load(s) − F_coulomb.
+That pair is stiff against the tissue: it is integrated by backward Euler with the load
+linearised at the step's start (stable for any step). |F_p| ≤ p_supply · A. A closed solenoid
+traps the air (v_flow = 0) and it leaks away with time constant ``leak_tau_s``.
+"""
+
+from __future__ import annotations
+
+import math
+
+VALVE_DEADBAND_V = 0.1
+VALVE_TAU_S = 0.0016
+V_FLOW_MAX_MM_S = 40.0  #: free-piston speed at full valve opening and 120 kPa supply
+SUPPLY_NOMINAL_KPA = 120.0
+PISTON_AREA_MM2 = 113.0  #: 12 mm bore
+K_AIR_N_PER_MM = 3.0  #: trapped-air stiffness γ·p·A²/V at mid stroke, both chambers
+VISCOUS_N_S_PER_MM = 0.15  #: seal friction: free-space lag c / K_AIR = 50 ms
+COULOMB_N = 0.05
+STATIC_N = 0.08
+LEAK_TAU_S = 120.0  #: a locked cylinder's pressure force decays this slowly (seal leak)
+
+
+def valve_opening(valve_v: float) -> float:
+    """Commanded spool opening in [−1, 1] for a valve voltage, with the centre deadband."""
+    dv = min(max(valve_v, 0.0), 10.0) - 5.0
+    if abs(dv) <= VALVE_DEADBAND_V:
+        return 0.0
+    span = 5.0 - VALVE_DEADBAND_V
+    return (dv - math.copysign(VALVE_DEADBAND_V, dv)) / span
+
+
+class Cylinder:
+    """State of one cylinder: stroke (mm), velocity (mm/s), pressure force (N)."""
+
+    __slots__ = ("force_p_n", "leak_tau_s", "stroke_mm", "velocity_mm_s")
+
+    def __init__(self, stroke_mm: float = 0.0) -> None:
+        self.stroke_mm = stroke_mm
+        self.velocity_mm_s = 0.0
+        self.force_p_n = 0.0
+        self.leak_tau_s = LEAK_TAU_S
+
+    def step(
+        self,
+        dt_s: float,
+        v_flow_mm_s: float,
+        load_n: float,
+        load_stiffness_n_per_mm: float,
+        supply_kpa: float,
+        open_: bool,
+    ) -> None:
+        """Advance by ``dt_s`` under a flow velocity and a load (N) with its stiffness (N/mm)."""
+        k_air = K_AIR_N_PER_MM
+        if not open_:
+            v_flow_mm_s = 0.0
+            self.force_p_n *= math.exp(-dt_s / self.leak_tau_s)
+        net = self.force_p_n + k_air * dt_s * v_flow_mm_s - load_n
+        if self.velocity_mm_s == 0.0 and abs(net) <= STATIC_N:
+            v = 0.0  # stiction holds the piston
+        else:
+            drive = net - math.copysign(COULOMB_N, net)
+            if drive * net <= 0.0:
+                v = 0.0
+            else:
+                v = drive / (VISCOUS_N_S_PER_MM + (k_air + load_stiffness_n_per_mm) * dt_s)
+        s = self.stroke_mm + v * dt_s
+        if s < 0.0 or s > 45.0:  # end stops
+            s = min(max(s, 0.0), 45.0)
+            v = (s - self.stroke_mm) / dt_s
+        self.stroke_mm = s
+        self.velocity_mm_s = v
+        fmax = max(supply_kpa, 0.0) * PISTON_AREA_MM2 * 1e-3
+        fp = self.force_p_n + k_air * dt_s * (v_flow_mm_s - v)
+        self.force_p_n = min(max(fp, -fmax), fmax)
