@@ -1,22 +1,66 @@
-# The two commands of the README: `make run` and `make test`. Each sets up what it needs.
-PYTHON ?= $(shell command -v python3.11 || command -v python3)
+# The two commands of the README: `make run` and `make test`. Each sets up what it needs:
+# a virtualenv in .venv with the package (editable) and its dev tools, rebuilt when
+# pyproject.toml changes. Only Python 3.11 and make are assumed on the machine.
+#
+#   make run        set up, then run the app (until the service exists, issue 4: the paper's
+#                   comparison on the simulator)
+#   make test       set up, then every check: ruff, mypy, pytest (fails if no test ran)
+#   make setup | lint | typecheck | unit | bench | clean | help
+#
+# Another interpreter: make PYTHON=/path/to/python3.11 test
+
+# python3.11 if it is on PATH, else python3 (checked to be 3.11 before the venv is made).
+PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3 2>/dev/null)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
+PIP := $(BIN)/python -m pip --disable-pip-version-check
+# What `make run` runs. When `shieldcare serve` exists (issue 4) this one line becomes `serve`.
+RUN_ARGS ?= compare
+BENCHES := $(sort $(filter-out bench/__init__.py,$(wildcard bench/*.py)))
 
-.PHONY: run test setup lint typecheck unit clean
+.DEFAULT_GOAL := help
+.PHONY: help run test setup lint typecheck unit bench clean
 
+help:
+	@sed -n 's/^#   //p' Makefile
+
+# The interpreter must be 3.11 (pyproject: >=3.11,<3.12); so must an existing venv's.
+# A venv whose creation fails is removed, so the next run starts clean.
 $(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
-	touch $(STAMP)
+	@if [ -z "$(PYTHON)" ]; then \
+	  echo "error: no python3.11 or python3 on PATH. Install Python 3.11, or run: make PYTHON=/path/to/python3.11 $(MAKECMDGOALS)" >&2; \
+	  exit 1; \
+	fi
+	@if ! command -v "$(PYTHON)" >/dev/null 2>&1; then \
+	  echo "error: $(PYTHON) not found. Install Python 3.11, or run: make PYTHON=/path/to/python3.11 $(MAKECMDGOALS)" >&2; \
+	  exit 1; \
+	fi
+	@if ! "$(PYTHON)" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then \
+	  echo "error: ShieldCare needs Python 3.11, but $(PYTHON) is: $$("$(PYTHON)" --version 2>&1)." >&2; \
+	  echo "       Install python3.11, or run: make PYTHON=/path/to/python3.11 $(MAKECMDGOALS)" >&2; \
+	  exit 1; \
+	fi
+	@if [ -x $(BIN)/python ] && ! $(BIN)/python -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then \
+	  echo "error: $(VENV) was made with another Python ($$($(BIN)/python --version 2>&1)). Run: make clean" >&2; \
+	  exit 1; \
+	fi
+	@if [ ! -x $(BIN)/python ]; then \
+	  echo "Creating $(VENV) with $$("$(PYTHON)" --version 2>&1) ($(PYTHON))"; \
+	  "$(PYTHON)" -m venv --clear $(VENV) || { \
+	    rm -rf $(VENV); \
+	    echo "error: '$(PYTHON) -m venv' failed. On Debian/Ubuntu: apt-get install python3.11-venv" >&2; \
+	    exit 1; }; \
+	fi
+	@echo "Installing shieldcare and its dev tools into $(VENV) (quiet; takes a minute the first time)"
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -e '.[dev]'
+	@touch $(STAMP)
 
 setup: $(STAMP)
 
-# Until the service exists (issue 4) `make run` reproduces the paper on the simulator.
 run: $(STAMP)
-	$(BIN)/shieldcare compare
+	$(BIN)/shieldcare $(RUN_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -24,10 +68,15 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+# pytest exits 5 when it collects no test: make treats that as a failure, as it should.
 unit: $(STAMP)
 	$(BIN)/pytest
 
 test: lint typecheck unit
 
+# Every bench/*.py script, one after the other; stops at the first that fails.
+bench: $(STAMP)
+	@set -e; for f in $(BENCHES); do echo "== $$f"; $(BIN)/python "$$f"; done
+
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .hypothesis *.egg-info build dist

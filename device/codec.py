@@ -153,7 +153,9 @@ def encode_sensor(frame: SensorFrame, seq: int) -> bytes:
     return build_frame(seq, MsgType.SENSOR, payload)
 
 
-def encode_fault(seq: int, *, faults: int, code: int, text: str = "", board_time_us: int = 0) -> bytes:
+def encode_fault(
+    seq: int, *, faults: int, code: int, text: str = "", board_time_us: int = 0
+) -> bytes:
     """FAULT frame (board → host); ``text`` is printable ASCII, at most MAX_FAULT_TEXT bytes."""
     if not (text.isascii() and text.isprintable()):
         raise ValueError("fault text must be printable ASCII")
@@ -198,7 +200,11 @@ def encode(msg: Message) -> bytes:
         return encode_identify(msg.identity, msg.seq)
     if isinstance(msg, FaultMsg):
         return encode_fault(
-            msg.seq, faults=msg.faults, code=msg.code, text=msg.text, board_time_us=msg.board_time_us
+            msg.seq,
+            faults=msg.faults,
+            code=msg.code,
+            text=msg.text,
+            board_time_us=msg.board_time_us,
         )
     return encode_ack(msg.seq, msg.ref_seq, msg.ref_type, msg.result, msg.status)
 
@@ -215,8 +221,12 @@ def _decode_hello(seq: int, payload: bytes) -> HelloMsg | None:
 def _decode_identify(seq: int, payload: bytes) -> IdentifyMsg | None:
     if len(payload) != IDENTIFY.size:
         return None
-    version, major, minor, patch, board_id, caps, period, deadman, ceiling = IDENTIFY.unpack(payload)
-    identity = BoardIdentity((major, minor, patch), board_id, caps, version, period, deadman, ceiling)
+    version, major, minor, patch, board_id, caps, period, deadman, ceiling = IDENTIFY.unpack(
+        payload
+    )
+    identity = BoardIdentity(
+        (major, minor, patch), board_id, caps, version, period, deadman, ceiling
+    )
     return IdentifyMsg(seq, identity)
 
 

@@ -10,7 +10,8 @@ JOINT_RANGE_DEG: tuple[float, ...] = (20.0, 15.0, 15.0, 10.0)  #: bending range 
 LEVER_MM: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0)
 #: quadratic term of the stroke → angle map θ = range · (a·u + (1 − a)·u²), u = stroke / 45 mm;
 #: the cylinder pushes the keel through a lever whose arm grows as the keel bends
-_LINEAR = 0.85
+KINEMATIC_LINEAR = 0.85
+_LINEAR = KINEMATIC_LINEAR  # a; public name for device.sim.plant, which inlines the map
 
 
 def stroke_to_angle_deg(joint: int, stroke_mm: float) -> float:

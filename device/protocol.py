@@ -220,8 +220,8 @@ class Decoder:
         need = length + OVERHEAD
         frame: bytes | None = None
         used = 0
-        if len(body) >= need:
-            frame, used = unstuff_prefix(body, need)
+        if len(body) >= need:  # ``need`` body bytes take at most 2·need wire bytes
+            frame, used = unstuff_prefix(body[: 2 * need], need)
         if frame is None:
             if used < 0:  # bad escape
                 stats.length_errors += 1

@@ -102,24 +102,24 @@ def delta_k_index(i: int, j: int) -> int:
 # Rows: δ_f grade NB…PB; columns: δ_fc grade NB…PB. Equal to delta_b_index / delta_k_index
 # (checked by tests/control/test_fuzzy.py); written out so the table can be read and reviewed.
 DELTA_B_TABLE: tuple[tuple[str, ...], ...] = (
-    ("NB", "NS", "PS", "PB", "PB", "PB", "PB"),  # δ_f NB
-    ("NB", "NM", "Z", "PM", "PB", "PB", "PB"),  # δ_f NM
-    ("NB", "NB", "NS", "PS", "PB", "PB", "PB"),  # δ_f NS
-    ("NB", "NB", "NM", "Z", "PM", "PB", "PB"),  # δ_f Z
-    ("NB", "NB", "NB", "NS", "PS", "PB", "PB"),  # δ_f PS
-    ("NB", "NB", "NB", "NM", "Z", "PM", "PB"),  # δ_f PM
-    ("NB", "NB", "NB", "NB", "NS", "PS", "PB"),  # δ_f PB
+    ("NS", "NS", "NS", "Z", "PB", "PB", "PB"),  # δ_f NB
+    ("NM", "NM", "NS", "NS", "PB", "PB", "PB"),  # δ_f NM
+    ("NB", "NB", "NM", "NS", "PM", "PB", "PB"),  # δ_f NS
+    ("NS", "NS", "NS", "Z", "PS", "PM", "PB"),  # δ_f Z
+    ("Z", "Z", "Z", "Z", "PS", "PM", "PB"),  # δ_f PS
+    ("Z", "Z", "Z", "PS", "PM", "PB", "PB"),  # δ_f PM
+    ("Z", "Z", "Z", "PS", "PM", "PB", "PB"),  # δ_f PB
 )
 """ΔB output grade for each (δ_f grade, δ_fc grade)."""
 
 DELTA_K_TABLE: tuple[tuple[str, ...], ...] = (
-    ("PB", "PB", "PB", "PB", "PB", "PB", "PB"),  # δ_f NB
-    ("PS", "PM", "PB", "PB", "PB", "PB", "PB"),  # δ_f NM
-    ("NS", "Z", "PS", "PM", "PB", "PB", "PB"),  # δ_f NS
-    ("NB", "NM", "NS", "Z", "PS", "PM", "PB"),  # δ_f Z
-    ("NB", "NB", "NB", "NM", "NS", "Z", "PS"),  # δ_f PS
-    ("NB", "NB", "NB", "NB", "NB", "NM", "NS"),  # δ_f PM
-    ("NB", "NB", "NB", "NB", "NB", "NB", "NB"),  # δ_f PB
+    ("PS", "PS", "PS", "Z", "PB", "PB", "PB"),  # δ_f NB
+    ("PS", "PS", "PS", "Z", "PB", "PB", "PB"),  # δ_f NM
+    ("PS", "PS", "PS", "Z", "PM", "PB", "PB"),  # δ_f NS
+    ("Z", "Z", "Z", "Z", "PS", "PM", "PB"),  # δ_f Z
+    ("NS", "NS", "Z", "Z", "NS", "NS", "NS"),  # δ_f PS
+    ("NS", "NS", "Z", "Z", "NS", "NM", "NM"),  # δ_f PM
+    ("NS", "NS", "Z", "Z", "NM", "NB", "NB"),  # δ_f PB
 )
 """ΔK output grade for each (δ_f grade, δ_fc grade)."""
 

@@ -73,17 +73,25 @@ class SequencerParams(BaseModel):
     contact_threshold_n: float = Field(0.15, gt=0, le=2.0)
     contact_samples: int = Field(3, ge=1, le=20)
     contact_filter_s: float = Field(0.015, ge=0, le=0.2)
-    fast_speed_deg_s: float = Field(18.0, gt=0, le=60)
+    #: fast approach, as cylinder stroke speed (the valve gives ~60 mm/s at most)
+    fast_speed_mm_s: float = Field(45.0, gt=0, le=60)
+    #: the fast approach slows to 5 mm/s + this × the remaining stroke (mm) near its end
+    approach_decel_per_s: float = Field(6.0, gt=0, le=100)
+    #: the search starts once the joint is within this of the end of the fast approach
+    catch_up_deg: float = Field(0.3, gt=0, le=5)
     search_speed_deg_s: float = Field(1.0, gt=0, le=20)
     #: the fast approach stops this far short of the expected contact angle (deg)
-    search_margin_deg: float = Field(2.0, ge=0, le=20)
-    reanchor_frac: float = Field(0.0, ge=0, le=1)
+    search_margin_deg: float = Field(1.5, ge=0, le=20)
+    seed_phi_k: bool = True
+    reanchor_frac: float = Field(1.0, ge=0, le=1)
     reanchor_offset_deg: float = Field(0.0, ge=-5, le=5)
     lock_band_frac: float = Field(0.02, gt=0, le=0.2)
     lock_dwell_s: float = Field(1.0, ge=0.05, le=10)
     regulate_timeout_s: float = Field(3.0, gt=0, le=30)
-    #: after the timeout, a joint within ±this fraction of the target is locked where it is
-    accept_band_frac: float = Field(0.25, ge=0, le=0.5)
+    #: after the timeout, a joint whose force lies in this band (the comfortable 3–8 N, a
+    #: margin below the ceiling) is locked where it is; otherwise the fit aborts
+    accept_min_n: float = Field(3.0, ge=3.0, le=8.0)
+    accept_max_n: float = Field(7.5, ge=3.0, le=8.0)
     hold_band_n: float = Field(0.15, gt=0, le=2)
     trim_band_n: float = Field(0.03, gt=0, le=1)
     trim_dwell_s: float = Field(0.1, ge=0, le=5)

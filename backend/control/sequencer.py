@@ -29,7 +29,7 @@ from backend.control.impedance import ImpedanceLaw
 from backend.control.params import ControlParams
 from backend.control.pid import PositionPid
 from device.frames import JOINT_SENSORS, N_JOINTS, VALVE_CENTRE_V, SensorFrame
-from device.geometry import JOINT_RANGE_DEG, angle_to_stroke_mm
+from device.geometry import JOINT_RANGE_DEG, angle_to_stroke_mm, dangle_dstroke_rad_per_mm
 
 DT_S = 0.005
 RETRACTED_MM = 0.5  #: a stroke below this counts as fully retracted
@@ -218,8 +218,14 @@ class FitSequencer:
                 return
             if ph is JointPhase.APPROACH:
                 pre = max(self.expected_deg[jc.joint - 1] - sp.search_margin_deg, 0.0)
-                jc.cmd_deg = min(jc.cmd_deg + sp.fast_speed_deg_s * DT_S, pre, rng)
-                if jc.cmd_deg >= pre - 1e-9:
+                # the command runs no faster than the cylinder can follow (stroke speed), and
+                # slows down over the last millimetres so the joint does not coast past it
+                s_cmd = angle_to_stroke_mm(jc.joint, jc.cmd_deg)
+                remaining_mm = angle_to_stroke_mm(jc.joint, pre) - s_cmd
+                speed_mm_s = min(sp.fast_speed_mm_s, 5.0 + sp.approach_decel_per_s * remaining_mm)
+                step = speed_mm_s * math.degrees(dangle_dstroke_rad_per_mm(jc.joint, s_cmd)) * DT_S
+                jc.cmd_deg = min(jc.cmd_deg + step, pre, rng)
+                if jc.cmd_deg >= pre - 1e-9 and angle >= pre - sp.catch_up_deg:
                     # hand over to the force loop in free space: the reference creeps on
                     # toward the body and the impedance correction builds up (no adaptation
                     # before contact, or it winds up)
@@ -255,8 +261,8 @@ class FitSequencer:
             else:
                 jc.band_since = None
             if t_s - jc.t_phase >= timeout:
-                accept = sp.accept_band_frac * self.target_n
-                if ph is JointPhase.TRIM or abs(jc.force_f - self.target_n) <= accept:
+                acceptable = sp.accept_min_n <= jc.force_f <= sp.accept_max_n
+                if ph is JointPhase.TRIM or acceptable:
                     # a law with a steady error (CIC) settles off target: lock it there if
                     # that is still inside the acceptance band, and say so
                     if ph is JointPhase.REGULATE:
@@ -287,14 +293,18 @@ class FitSequencer:
         jc.t_contact = t_s
         jc.t_phase = t_s
         sp = self.params.sequencer
-        if not came_from_search or sp.reanchor_frac > 0.0:
+        if not came_from_search or (sp.reanchor_frac > 0.0 and not jc.law.adaptive):
             # anchor the reference at the measured contact angle (x̂_e, eq. 3), moved
             # ``reanchor_frac`` of the way from where the search reference stands; the
             # correction takes up the difference so the command does not jump
             frac = 1.0 if not came_from_search else sp.reanchor_frac
             jc.ref_deg = jc.ref_deg + frac * (angle + sp.reanchor_offset_deg - jc.ref_deg)
             jc.law.e_rad = -math.radians(jc.cmd_deg - jc.ref_deg)
-        # the reference stops where the body was found; adaptation starts now
+        # the reference stops where the body was found; adaptation starts now, from what the
+        # contact itself tells: the body is D = θ_contact − θ_r beyond the reference, the
+        # environment-position error δx_e of eq. 3 that φ_k exists to compensate (eq. 5)
+        if sp.seed_phi_k and jc.law.adaptive:
+            jc.law.phi_k = math.radians(angle - jc.ref_deg)
         jc.law.integrate = True
         jc.band_since = None
         self._emit(t_s, "contact", jc.joint, f"joint {jc.joint} touched the body at {angle:.1f}°")

@@ -1,72 +1,141 @@
-"""PNG figures in the manner of the paper's Fig. 7 (force tracking, position) and Fig. 8 (bars)."""
+"""PNG figures in the manner of the paper's Fig. 7 (force tracking, position) and Fig. 8 (bars).
+
+Both take plain data (:class:`~backend.experiments.traces.Trace`, per-joint means), so a worker
+process can draw them. matplotlib runs on its Agg backend: files only, no display.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")  # files only: no display on a bedside box or in CI
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from backend.experiments.run import FitRun  # noqa: E402
+from backend.experiments.traces import Trace
 
 _COLOURS = {"cic": "tab:blue", "avic": "tab:orange", "favic": "tab:green", "avic_b110": "tab:gray"}
+_LABELS = {"cic": "CIC", "avic": "AVIC", "favic": "FAVIC", "avic_b110": "AVIC b0+b_l"}
+#: the zoom row shows this window around each joint's first contact (s)
+ZOOM_BEFORE_S = 0.2
+ZOOM_AFTER_S = 2.5
+OFF_SCALE_FACTOR = 4.0  #: paper lines above this × our largest bar are noted, not drawn
+FORCE_LIMIT_N = 8.0  #: the supervisor's hard limit (DESIGN.md §5), drawn for reference
 
 
-def plot_tracking(runs: Sequence[FitRun], path: Path, title: str = "") -> Path:
-    """Fig. 7 style: per joint, contact force (true) vs target, and joint angle, per strategy."""
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=False)
-    for r in runs:
-        c = _COLOURS.get(r.strategy, None)
+def label(strategy: str) -> str:
+    """The legend name of a strategy."""
+    return _LABELS.get(strategy, strategy.upper())
+
+
+def plot_tracking(traces: Sequence[Trace], path: Path, title: str = "") -> Path:
+    """Fig. 7 style, strategies overlaid: per joint, (a) true contact force against the target
+    over the whole run, (a') the same around first contact (time since contact), (b) joint angle.
+    """
+    fig, axes = plt.subplots(3, 4, figsize=(17, 9.5))
+    target = traces[0].target_n if traces else 6.0
+    peaks = [float(np.nanmax(tr.force_n)) for tr in traces if tr.t_s.size]
+    f_top = max([target * 1.4] + [f * 1.05 for f in peaks if np.isfinite(f)])
+    for tr in traces:
+        c = _COLOURS.get(tr.strategy)
+        name = label(tr.strategy) + ("" if tr.outcome == "fitted" else f" ({tr.outcome})")
         for j in range(4):
-            f = r.joint_true_force(j + 1)
-            axes[0, j].plot(r.t_s, f, color=c, lw=1.0, label=r.strategy.upper())
-            axes[1, j].plot(r.t_s, r.angle_deg[:, j], color=c, lw=1.0, label=r.strategy.upper())
-    target = 6.0
+            f = tr.force_n[:, j]
+            axes[0, j].plot(tr.t_s, f, color=c, lw=1.0, label=name)
+            if tr.t_fitted_s is not None:
+                axes[0, j].axvline(tr.t_fitted_s, color=c, ls=":", lw=0.7)
+            t_c = tr.contact_s[j]
+            if t_c is not None:
+                sel = (tr.t_s >= t_c - ZOOM_BEFORE_S) & (tr.t_s <= t_c + ZOOM_AFTER_S)
+                axes[1, j].plot(tr.t_s[sel] - t_c, f[sel], color=c, lw=1.0, label=name)
+            axes[2, j].plot(tr.t_s, tr.angle_deg[:, j], color=c, lw=1.0, label=name)
     for j in range(4):
-        axes[0, j].axhline(target, color="k", ls="--", lw=0.8, label="target")
-        axes[0, j].set_title(f"joint {j + 1} force")
-        axes[0, j].set_ylabel("N")
-        axes[0, j].set_ylim(-0.2, 9.0)
-        axes[1, j].set_title(f"joint {j + 1} angle")
-        axes[1, j].set_ylabel("deg")
-        axes[1, j].set_xlabel("s")
-    axes[0, 0].legend(fontsize=8, loc="lower right")
-    fig.suptitle(title)
-    fig.tight_layout()
+        for row in (0, 1):
+            ax = axes[row, j]
+            ax.axhline(target, color="k", ls="--", lw=0.8, label="target")
+            ax.axhline(FORCE_LIMIT_N, color="tab:red", ls="-.", lw=0.6, label="8 N limit")
+            ax.set_ylim(-0.2, max(f_top, FORCE_LIMIT_N + 0.3))
+            ax.set_ylabel("N")
+        axes[0, j].set_title(f"joint {j + 1}: contact force")
+        axes[0, j].set_xlabel("s (dotted: hold starts)")
+        axes[1, j].set_title(f"joint {j + 1}: force after first contact")
+        axes[1, j].set_xlabel("s since contact")
+        axes[1, j].set_xlim(-ZOOM_BEFORE_S, ZOOM_AFTER_S)
+        axes[2, j].set_title(f"joint {j + 1}: angle")
+        axes[2, j].set_ylabel("deg")
+        axes[2, j].set_xlabel("s")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", fontsize=8, ncol=len(labels))
+    fig.suptitle(title, x=0.02, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
 
+_BAR_PANELS = (
+    ("overshoot_pct", "overshoot (%)", "(a) overshoot per joint"),
+    ("rmse_n", "steady RMSE (N)", "(b) RMSE per joint, steady window"),
+    ("rmse_contact_n", "RMSE from contact (N)", "(b') RMSE per joint, contact to lock"),
+)
+
+
 def plot_bars(
-    table: dict[str, dict[str, list[float]]], path: Path, paper: dict[str, dict[str, float]]
+    table: Mapping[str, Mapping[str, Sequence[float | None]]],
+    path: Path,
+    paper: Mapping[str, Mapping[str, Mapping[str, float]]],
+    title: str = "",
 ) -> Path:
-    """Fig. 8 style: mean overshoot and RMSE per joint, per strategy, beside the paper's means."""
+    """Fig. 8 style: per joint and strategy, the mean of each figure over the patients.
+
+    ``table[strategy][figure]`` holds 4 per-joint means (None: no value). ``paper[source]
+    [strategy][figure]`` draws the paper's mean as a line: dotted for ``"simulation"``,
+    dash-dot for ``"experiment"``; the paper's RMSE is drawn on the steady-RMSE panel.
+    """
     strategies = list(table)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, axes = plt.subplots(1, len(_BAR_PANELS), figsize=(17, 4.6))
     width = 0.8 / max(len(strategies), 1)
     x = np.arange(4)
-    for i, s in enumerate(strategies):
-        for ax, key in zip(axes, ("overshoot_pct", "rmse_n"), strict=True):
-            vals = table[s][key]
-            ax.bar(x + i * width, vals, width, color=_COLOURS.get(s), label=s.upper())
-    for ax, key, label in zip(
-        axes, ("overshoot_pct", "rmse_n"), ("overshoot (%)", "steady RMSE (N)"), strict=True
-    ):
+    styles = {"simulation": ":", "experiment": "-."}
+    for ax, (key, ylabel, panel_title) in zip(axes, _BAR_PANELS, strict=True):
+        bar_max = 0.0
+        for i, s in enumerate(strategies):
+            vals = [math.nan if v is None else float(v) for v in table[s].get(key, [None] * 4)]
+            ax.bar(x + i * width, vals, width, color=_COLOURS.get(s), label=label(s))
+            bar_max = max([bar_max] + [v for v in vals if math.isfinite(v)])
+        # a paper line far above our bars would flatten them: note it in text instead
+        scale_max = bar_max if bar_max > 0 else 1.0
+        off_scale: list[str] = []
+        for source, ls in styles.items():
+            for s in strategies:
+                ref = paper.get(source, {}).get(s, {}).get(key)
+                if ref is None:
+                    continue
+                if ref <= OFF_SCALE_FACTOR * scale_max:
+                    ax.axhline(ref, color=_COLOURS.get(s), ls=ls, lw=1.0)
+                    bar_max = max(bar_max, ref)
+                else:
+                    off_scale.append(f"{label(s)} {source[:3]}. {ref:g}")
+        ax.set_ylim(0, 1.15 * bar_max if bar_max > 0 else 1.0)
+        if off_scale:
+            ax.text(
+                0.02, 0.97, "paper, off scale: " + ", ".join(off_scale), transform=ax.transAxes,
+                fontsize=7, va="top",
+            )
         ax.set_xticks(x + width * (len(strategies) - 1) / 2, [f"joint {j}" for j in range(1, 5)])
-        ax.set_ylabel(label)
-        for s in strategies:
-            ref = paper.get(s, {}).get(key)
-            if ref is not None:
-                ax.axhline(ref, color=_COLOURS.get(s), ls=":", lw=1.0)
+        ax.set_ylabel(ylabel)
+        ax.set_title(panel_title, fontsize=10)
         ax.legend(fontsize=8)
-    axes[0].set_title("overshoot per joint (dotted: paper, simulation)")
-    axes[1].set_title("RMSE per joint (dotted: paper, simulation)")
+    fig.suptitle(
+        (title + "  " if title else "") + "lines: paper means (dotted simulation, dash-dot "
+        "experiment)",
+        fontsize=10,
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)

@@ -73,7 +73,7 @@ def derive_patient(
     frac = total_bending_deg(bmi) / sum(JOINT_RANGE_DEG)
     contact = []
     for rng_deg in JOINT_RANGE_DEG:
-        f = min(max(frac * rng.uniform(0.92, 1.08), MIN_CONTACT_FRAC), MAX_CONTACT_FRAC)
+        f = min(max(frac * rng.uniform(0.95, 1.05), MIN_CONTACT_FRAC), MAX_CONTACT_FRAC)
         contact.append(round(f * rng_deg, 3))
     # Heavier bodies carry more soft tissue at the hips: softer contact, spread ×0.8…×1.25.
     base = (23.0 / bmi) ** 1.5

@@ -11,6 +11,8 @@ import math
 import random
 from dataclasses import dataclass
 
+import numpy as np
+
 from device.frames import (
     JOINT_SENSORS,
     N_JOINTS,
@@ -19,9 +21,10 @@ from device.frames import (
     Status,
 )
 from device.geometry import (
+    JOINT_RANGE_DEG,
+    KINEMATIC_LINEAR,
     LEVER_MM,
     STROKE_MM,
-    dangle_dstroke_rad_per_mm,
     stroke_to_angle_deg,
 )
 from device.sim.patients import VirtualPatient
@@ -38,6 +41,19 @@ from device.sim.tissue import Tissue
 DT_S = 0.005
 LIFT_TIME_S = 3.0  #: the shield's lift from stowed to raised (a timed, interlocked motion)
 
+# Constants of the inlined hot path in ShieldPlant.step (computed as device.geometry does).
+_LIN = KINEMATIC_LINEAR
+_QUAD = 1.0 - KINEMATIC_LINEAR
+_QUAD2 = 2.0 * (1.0 - KINEMATIC_LINEAR)
+_DEG2RAD = math.pi / 180.0  # exactly the factor math.radians multiplies by
+_POPCOUNT = tuple(bin(m).count("1") for m in range(16))  #: open solenoids per 4-bit mask
+_OPEN_FLAGS = tuple(tuple(bool(m >> j & 1) for j in range(N_JOINTS)) for m in range(16))
+# IntFlag arithmetic costs ~1 µs a step; the frame carries a plain int anyway
+_LIFT_DOWN = int(Status.LIFT_DOWN)
+_LIFT_UP = int(Status.LIFT_UP)
+_LIFT_MOVING = int(Status.LIFT_MOVING)
+_ESTOP = int(Status.ESTOP)
+
 
 @dataclass(frozen=True, slots=True)
 class PlantConfig:
@@ -51,6 +67,11 @@ class PlantConfig:
     tissue_scale: float = 1.0  #: multiplies every patient's tissue stiffness (robustness sweeps)
     breathing_scale: float = 1.0
     start_raised: bool = False
+
+
+def noise_generator(seed: int) -> np.random.Generator:
+    """The sensor-noise generator of a plant seeded with ``seed`` (any int, negative too)."""
+    return np.random.default_rng([seed & 0xFFFF_FFFF_FFFF_FFFF, 0x5E45])
 
 
 class ShieldPlant:
@@ -68,7 +89,8 @@ class ShieldPlant:
             for j, sensors in enumerate(JOINT_SENSORS)
             for _ in sensors
         ]
-        self.sensors = SensorBank(cfg.sensors, self.rng)
+        # the measurement noise has its own numpy stream, seeded from the plant's seed
+        self.sensors = SensorBank(cfg.sensors, self.rng, noise_rng=noise_generator(cfg.seed))
         self.supply_kpa = cfg.supply_kpa
         self.spool = 0.0
         self.lift_pos = 1.0 if cfg.start_raised else 0.0  # 0 stowed … 1 raised
@@ -86,6 +108,15 @@ class ShieldPlant:
                 asym = patient.asymmetry_deg[j] if (k == 1 and j < 3) else 0.0
                 self._contact_rad.append((j, math.radians(patient.contact_deg[j] + asym)))
         self._spool_a = math.exp(-cfg.dt_s / VALVE_TAU_S)
+        self._substeps = max(cfg.substeps, 1)
+        self._contact_list = [c for _, c in self._contact_rad]
+        #: per joint, the slice [first, last) of its sensors
+        self._sensor_span: list[tuple[int, int]] = []
+        for sensors in JOINT_SENSORS:
+            self._sensor_span.append((sensors[0], sensors[-1] + 1))
+        #: each joint's angle (deg) at the end of the last step, for the frame
+        self._angle_deg = [stroke_to_angle_deg(j + 1, c.stroke_mm)
+                           for j, c in enumerate(self.cylinders)]
 
     # -- faults and events ----------------------------------------------------------------
     def inject_sensor_fault(self, sensor: int, fault: str | None) -> None:
@@ -113,14 +144,19 @@ class ShieldPlant:
 
     def step(self, cmd: CommandFrame) -> SensorFrame:
         """Apply ``cmd`` for one period and return the board's sensor frame."""
-        cfg = self.config
+        # Hot path (one call per 5 ms sample of every batch run): the keel kinematics of
+        # device.geometry are inlined (same expressions, so the same floats: each joint's angle
+        # is computed once per stroke and reused for the frame), locals replace attribute
+        # look-ups, and joints out of contact skip the tissue's load preview.
         if cmd.estop:
             self.estop = True
-        mask = 0 if self.estop else cmd.solenoid_mask
-        u_cmd = 0.0 if self.estop else valve_opening(cmd.valve_v)
-        a = self._spool_a
-        self.spool = u_cmd + (self.spool - u_cmd) * a
-        n_open = bin(mask & 0xF).count("1")
+        if self.estop:
+            mask, u_cmd = 0, 0.0
+        else:
+            mask, u_cmd = cmd.solenoid_mask & 0xF, valve_opening(cmd.valve_v)
+        self.spool = u_cmd + (self.spool - u_cmd) * self._spool_a
+        open_flags = _OPEN_FLAGS[mask]
+        n_open = _POPCOUNT[mask]
         supply = self.supply_kpa
         v_flow = 0.0
         if n_open:
@@ -131,61 +167,78 @@ class ShieldPlant:
         breath_amp = self.config.breathing_scale * p.breathing_mm
         w = 2.0 * math.pi * p.breathing_hz
         tissues = self.tissues
-        contact = self._contact_rad
+        contact = self._contact_list
         true_f = self.true_force_n
-        for _ in range(max(cfg.substeps, 1)):
+        cylinders = self.cylinders
+        phase = self._phase
+        shift = self.shift_mm
+        angles = self._angle_deg
+        for _ in range(self._substeps):
             self.t_s += h
             t = self.t_s
-            si = 0
-            for j, sensors in enumerate(JOINT_SENSORS):
-                cyl = self.cylinders[j]
+            for j in range(N_JOINTS):
+                cyl = cylinders[j]
                 lever = LEVER_MM[j]
+                rng_deg = JOINT_RANGE_DEG[j]
+                first, last = self._sensor_span[j]
                 # body surface motion at this keel (mm): breathing plus any shift
-                surf = breath_amp * math.sin(w * t + self._phase[j]) + self.shift_mm[j]
-                n = len(sensors)
-                theta = math.radians(stroke_to_angle_deg(j + 1, cyl.stroke_mm))
-                lever_j = lever * dangle_dstroke_rad_per_mm(j + 1, cyl.stroke_mm)
+                surf = breath_amp * math.sin(w * t + phase[j]) + shift[j]
+                # stroke → angle, as geometry.stroke_to_angle_deg (u clipped to 0…1)
+                s0 = cyl.stroke_mm
+                u = s0 / STROKE_MM
+                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+                angle = rng_deg * (_LIN * u + _QUAD * u * u)
+                theta = angle * _DEG2RAD
+                # the tissue's load on the cylinder and its stiffness, through the lever
                 load = 0.0
                 k_load = 0.0
-                for k in range(n):
-                    tis = tissues[si + k]
-                    d = lever * (theta - contact[si + k][1]) + surf
-                    if d > 0.0 or tis.f_el > 0.0:
+                lever_j = 0.0  # lever · dθ/ds, computed on first contact
+                for si in range(first, last):
+                    d = lever * (theta - contact[si]) + surf
+                    if d > 0.0:
+                        if lever_j == 0.0:  # geometry.dangle_dstroke_rad_per_mm, inlined
+                            lever_j = lever * (rng_deg * (_LIN + _QUAD2 * u) / STROKE_MM * _DEG2RAD)
+                        tis = tissues[si]
                         load += tis.force_at(d) * lever_j
                         k_load += tis.tangent_n_per_mm(d) * lever_j * lever_j
-                open_ = bool(mask >> j & 1)
+                open_ = open_flags[j]
                 if open_ or load > 0.0 or cyl.velocity_mm_s != 0.0 or cyl.force_p_n != 0.0:
                     cyl.step(h, v_flow if open_ else 0.0, load, k_load, supply, open_)
-                    theta = math.radians(stroke_to_angle_deg(j + 1, cyl.stroke_mm))
-                for k in range(n):
-                    tis = tissues[si + k]
-                    d = lever * (theta - contact[si + k][1]) + surf
-                    true_f[si + k] = tis.step(d) if (d > 0.0 or tis.f_el > 0.0 or tis.force_n) else 0.0
-                si += n
+                    if cyl.stroke_mm != s0:
+                        u = cyl.stroke_mm / STROKE_MM
+                        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+                        angle = rng_deg * (_LIN * u + _QUAD * u * u)
+                        theta = angle * _DEG2RAD
+                angles[j] = angle
+                for si in range(first, last):
+                    tis = tissues[si]
+                    d = lever * (theta - contact[si]) + surf
+                    true_f[si] = tis.step(d) if (d > 0.0 or tis.f_el > 0.0 or tis.force_n) else 0.0
         self._step_lift(cmd.lift if not self.estop else 0)
         self.last_seq = cmd.seq
-        raw, force = self.sensors.read(self.true_force_n)
+        raw, force = self.sensors.read(true_f)
         status = 0
-        if self.lift_pos <= 0.0:
-            status |= Status.LIFT_DOWN
-        elif self.lift_pos >= 1.0:
-            status |= Status.LIFT_UP
-        if self.lift_cmd and 0.0 < self.lift_pos < 1.0:
-            status |= Status.LIFT_MOVING
+        lift_pos = self.lift_pos
+        if lift_pos <= 0.0:
+            status = _LIFT_DOWN
+        elif lift_pos >= 1.0:
+            status = _LIFT_UP
+        if self.lift_cmd and 0.0 < lift_pos < 1.0:
+            status |= _LIFT_MOVING
         if self.estop:
-            status |= Status.ESTOP
+            status |= _ESTOP
+        # positional (field order raw, force_n, position_mm, angle_deg, supply_kpa,
+        # board_time_us, status, faults, cmd_seq): a frozen dataclass's keyword call costs more
         return SensorFrame(
-            raw=raw,
-            force_n=force,
-            position_mm=tuple(c.stroke_mm for c in self.cylinders),
-            angle_deg=tuple(
-                stroke_to_angle_deg(j + 1, c.stroke_mm) for j, c in enumerate(self.cylinders)
-            ),
-            supply_kpa=supply,
-            board_time_us=round(self.t_s * 1e6),
-            status=int(status),
-            faults=0,
-            cmd_seq=cmd.seq,
+            raw,
+            force,
+            tuple([c.stroke_mm for c in cylinders]),
+            tuple(angles),
+            supply,
+            round(self.t_s * 1e6),
+            status,
+            0,
+            cmd.seq,
         )
 
     def _step_lift(self, lift: int) -> None:

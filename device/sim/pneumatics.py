@@ -1,6 +1,6 @@
 """Proportional valve and one double-acting cylinder behind its solenoid (DESIGN.md §3).
 
-Valve: 0–10 V, closed centre at 5 V, ±0.1 V deadband, spool as a first-order lag of 1.6 ms
+Valve: 0–10 V, closed centre at 5 V, ±0.02 V deadband, spool as a first-order lag of 1.6 ms
 (~100 Hz). Its opening u ∈ [−1, 1] sets a free-piston flow velocity v_flow = u · V_FLOW_MAX ·
 √(p_supply / 120 kPa), shared among the cylinders whose solenoids are open.
 
@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import math
 
-VALVE_DEADBAND_V = 0.1
+VALVE_DEADBAND_V = 0.02
 VALVE_TAU_S = 0.0016
-V_FLOW_MAX_MM_S = 40.0  #: free-piston speed at full valve opening and 120 kPa supply
+V_FLOW_MAX_MM_S = 60.0  #: free-piston speed at full valve opening and 120 kPa supply
 SUPPLY_NOMINAL_KPA = 120.0
 PISTON_AREA_MM2 = 113.0  #: 12 mm bore
-K_AIR_N_PER_MM = 3.0  #: trapped-air stiffness γ·p·A²/V at mid stroke, both chambers
-VISCOUS_N_S_PER_MM = 0.15  #: seal friction: free-space lag c / K_AIR = 50 ms
+K_AIR_N_PER_MM = 6.0  #: trapped-air stiffness γ·p·A²/V at mid stroke, both chambers
+VISCOUS_N_S_PER_MM = 0.3  #: seal friction: free-space lag c / K_AIR = 50 ms
 COULOMB_N = 0.05
 STATIC_N = 0.08
 LEAK_TAU_S = 120.0  #: a locked cylinder's pressure force decays this slowly (seal leak)
@@ -40,13 +40,17 @@ def valve_opening(valve_v: float) -> float:
 class Cylinder:
     """State of one cylinder: stroke (mm), velocity (mm/s), pressure force (N)."""
 
-    __slots__ = ("force_p_n", "leak_tau_s", "stroke_mm", "velocity_mm_s")
+    __slots__ = ("_leak_a", "_leak_key", "force_p_n", "leak_tau_s", "stroke_mm", "velocity_mm_s")
 
     def __init__(self, stroke_mm: float = 0.0) -> None:
         self.stroke_mm = stroke_mm
         self.velocity_mm_s = 0.0
         self.force_p_n = 0.0
         self.leak_tau_s = LEAK_TAU_S
+        # exp(−dt/τ_leak) for the (dt, τ) it was computed for: a locked cylinder steps every
+        # sample, and set_leak may change τ at any time
+        self._leak_key = (0.0, 0.0)
+        self._leak_a = 1.0
 
     def step(
         self,
@@ -61,22 +65,28 @@ class Cylinder:
         k_air = K_AIR_N_PER_MM
         if not open_:
             v_flow_mm_s = 0.0
-            self.force_p_n *= math.exp(-dt_s / self.leak_tau_s)
+            key = (dt_s, self.leak_tau_s)
+            if key != self._leak_key:
+                self._leak_key = key
+                self._leak_a = math.exp(-dt_s / self.leak_tau_s)
+            self.force_p_n *= self._leak_a
         net = self.force_p_n + k_air * dt_s * v_flow_mm_s - load_n
-        if self.velocity_mm_s == 0.0 and abs(net) <= STATIC_N:
-            v = 0.0  # stiction holds the piston
+        # Coulomb friction opposes the net force; stiction holds a piston at rest
+        if self.velocity_mm_s == 0.0 and -STATIC_N <= net <= STATIC_N:
+            v = 0.0
+        elif net > COULOMB_N:
+            v = (net - COULOMB_N) / (VISCOUS_N_S_PER_MM + (k_air + load_stiffness_n_per_mm) * dt_s)
+        elif net < -COULOMB_N:
+            v = (net + COULOMB_N) / (VISCOUS_N_S_PER_MM + (k_air + load_stiffness_n_per_mm) * dt_s)
         else:
-            drive = net - math.copysign(COULOMB_N, net)
-            if drive * net <= 0.0:
-                v = 0.0
-            else:
-                v = drive / (VISCOUS_N_S_PER_MM + (k_air + load_stiffness_n_per_mm) * dt_s)
-        s = self.stroke_mm + v * dt_s
+            v = 0.0
+        s0 = self.stroke_mm
+        s = s0 + v * dt_s
         if s < 0.0 or s > 45.0:  # end stops
-            s = min(max(s, 0.0), 45.0)
-            v = (s - self.stroke_mm) / dt_s
+            s = 0.0 if s < 0.0 else 45.0
+            v = (s - s0) / dt_s
         self.stroke_mm = s
         self.velocity_mm_s = v
-        fmax = max(supply_kpa, 0.0) * PISTON_AREA_MM2 * 1e-3
+        fmax = (supply_kpa if supply_kpa > 0.0 else 0.0) * PISTON_AREA_MM2 * 1e-3
         fp = self.force_p_n + k_air * dt_s * (v_flow_mm_s - v)
-        self.force_p_n = min(max(fp, -fmax), fmax)
+        self.force_p_n = fmax if fp > fmax else (-fmax if fp < -fmax else fp)

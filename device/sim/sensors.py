@@ -1,10 +1,16 @@
 """The seven simulated pressure sensors: bias, gain error, noise, latency, ADC, faults (§3).
 
-Each reading is the true contact force of the previous sample (one 5 ms sample of latency)
-times (1 + gain error) plus bias plus Gaussian noise, through the calibration to 12-bit counts.
-Injectable faults per sensor: ``dropout`` (reads 0 counts: out of range, NaN force), ``stuck``
-(freezes the last counts), ``nan`` (the force reads NaN while counts look plausible, as a board
-whose conversion failed), ``out_of_range`` (saturated at 4095 counts).
+Each reading is the true contact force of ``latency_samples`` samples ago (one 5 ms sample by
+default) times (1 + gain error) plus bias plus Gaussian noise, through the calibration to 12-bit
+counts. Injectable faults per sensor: ``dropout`` (reads 0 counts: out of range, NaN force),
+``stuck`` (freezes the last counts), ``nan`` (the force reads NaN while counts look plausible, as
+a board whose conversion failed), ``out_of_range`` (saturated at 4095 counts).
+
+Speed: ``read`` runs once per 5 ms sample in every batch simulation, so it avoids per-sample
+function calls. The noise is drawn in blocks from a numpy Generator (one call per
+``NOISE_BLOCK`` samples instead of seven ``random.gauss`` per sample) and the calibration
+arithmetic of :class:`~device.calibration.SensorCalibration` is inlined (same formulas, checked
+against it in tests/device/test_sensors.py).
 """
 
 from __future__ import annotations
@@ -13,10 +19,21 @@ import math
 import random
 from dataclasses import dataclass
 
-from device.calibration import ADC_MAX, DEFAULT_CALIBRATION, SensorCalibration
+import numpy as np
+
+from device.calibration import (
+    ADC_MAX,
+    DEFAULT_CALIBRATION,
+    RAW_MAX_VALID,
+    RAW_MIN_VALID,
+    SensorCalibration,
+)
 from device.frames import N_SENSORS
 
 SENSOR_FAULTS = ("dropout", "stuck", "nan", "out_of_range")
+#: samples of noise drawn per numpy call (×7 sensors); changing it does not change the stream
+NOISE_BLOCK = 1024
+_NO_NOISE = (0.0,) * N_SENSORS
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,22 +47,48 @@ class SensorModel:
 
 
 class SensorBank:
-    """Turns true forces into raw counts and calibrated forces, with faults."""
+    """Turns true forces into raw counts and calibrated forces, with faults.
+
+    ``rng`` draws each sensor's bias and gain error; the measurement noise comes from
+    ``noise_rng`` (a numpy Generator; by default seeded from ``rng``), so a bank built from the
+    same seeds gives the same readings.
+    """
 
     def __init__(
         self,
         model: SensorModel,
         rng: random.Random,
         calibration: tuple[SensorCalibration, ...] | None = None,
+        noise_rng: np.random.Generator | None = None,
     ) -> None:
         self.model = model
-        self._rng = rng
         self.calibration = calibration or (DEFAULT_CALIBRATION,) * N_SENSORS
+        if len(self.calibration) != N_SENSORS:
+            raise ValueError(f"need {N_SENSORS} sensor calibrations, got {len(self.calibration)}")
         self._bias = [rng.uniform(-model.bias_max_n, model.bias_max_n) for _ in range(N_SENSORS)]
         self._gain = [1.0 + rng.uniform(-model.gain_err_max, model.gain_err_max)
                       for _ in range(N_SENSORS)]
-        self._delay: list[list[float]] = [[0.0] * max(model.latency_samples, 0)
-                                          for _ in range(N_SENSORS)]
+        # Per sensor, gain error, bias and calibration folded into one affine map true force →
+        # counts (counts = a·f + c + noise·gain), and the calibrated force of every count in a
+        # table (NaN outside the valid range): what SensorCalibration.to_counts / to_force
+        # compute, without the calls (checked against them in tests/device/test_sensors.py).
+        self._a = [c.gain * g for c, g in zip(self.calibration, self._gain, strict=True)]
+        self._c = [c.gain * b + c.offset
+                   for c, b in zip(self.calibration, self._bias, strict=True)]
+        self._force_of_count = [
+            [(n - c.offset) / c.gain if RAW_MIN_VALID <= n < RAW_MAX_VALID else math.nan
+             for n in range(ADC_MAX + 1)]
+            for c in self.calibration
+        ]
+        # latency: a ring of the last ``latency_samples`` true-force vectors, oldest at _hist_i
+        self._hist: list[list[float]] = [[0.0] * N_SENSORS
+                                         for _ in range(max(model.latency_samples, 0))]
+        self._hist_i = 0
+        self._noise_rng = noise_rng if noise_rng is not None else np.random.default_rng(
+            rng.getrandbits(64))
+        self._noise_rows: list[list[float]] = []  # pre-drawn noise in counts, one row a sample
+        self._noise_i = 0
+        self._noise_for = math.nan  # the noise rms the rows were scaled for
         self.faults: dict[int, str] = {}
         self._last_raw = [self.calibration[i].to_counts(0.0) for i in range(N_SENSORS)]
 
@@ -60,35 +103,53 @@ class SensorBank:
             raise ValueError(f"unknown sensor fault {fault!r}; choose from {', '.join(SENSOR_FAULTS)}")
         self.faults[sensor] = fault
 
+    def _noise_row(self, noise_rms_n: float) -> list[float]:
+        """This sample's noise (counts) for the 7 sensors, drawing a new block when needed."""
+        i = self._noise_i
+        if i >= len(self._noise_rows) or noise_rms_n != self._noise_for:
+            # one numpy call per NOISE_BLOCK samples; scaled to counts per sensor here, once
+            scale = noise_rms_n * np.asarray([c.gain for c in self.calibration])
+            z = self._noise_rng.standard_normal((NOISE_BLOCK, N_SENSORS))
+            self._noise_rows = (z * scale).tolist()
+            self._noise_for = noise_rms_n
+            i = 0
+        self._noise_i = i + 1
+        return self._noise_rows[i]
+
     def read(self, true_force_n: list[float]) -> tuple[tuple[int, ...], tuple[float, ...]]:
         """Raw counts and calibrated forces (N, NaN when invalid) for this sample."""
+        if self._hist:  # latency: read the oldest stored sample, store this one in its place
+            k = self._hist_i
+            f_in = self._hist[k]
+            self._hist[k] = list(true_force_n)
+            self._hist_i = (k + 1) % len(self._hist)
+        else:
+            f_in = true_force_n
         noise = self.model.noise_rms_n
-        gauss = self._rng.gauss
+        noise_row = self._noise_row(noise) if noise else _NO_NOISE
         raws: list[int] = []
         forces: list[float] = []
-        for i in range(N_SENSORS):
-            q = self._delay[i]
-            if q:
-                f = q.pop(0)
-                q.append(true_force_n[i])
-            else:
-                f = true_force_n[i]
-            measured = f * self._gain[i] + self._bias[i] + (gauss(0.0, noise) if noise else 0.0)
-            cal = self.calibration[i]
-            raw = cal.to_counts(measured)
-            fault = self.faults.get(i)
-            force = math.nan
-            if fault is None:
-                force = cal.to_force(raw)
-            elif fault == "dropout":
-                raw = 0
-            elif fault == "stuck":
-                raw = self._last_raw[i]
-                force = cal.to_force(raw)
-            elif fault == "out_of_range":
-                raw = ADC_MAX
-            # "nan": counts as measured, force NaN
-            self._last_raw[i] = raw
+        for f, a, c, e, table in zip(f_in, self._a, self._c, noise_row, self._force_of_count):
+            raw = round(a * f + c + e)
+            raw = 0 if raw < 0 else (ADC_MAX if raw > ADC_MAX else raw)
             raws.append(raw)
-            forces.append(force)
+            forces.append(table[raw])
+        if self.faults:
+            self._apply_faults(raws, forces)
+        self._last_raw = raws
         return tuple(raws), tuple(forces)
+
+    def _apply_faults(self, raws: list[int], forces: list[float]) -> None:
+        """Overwrite the faulted sensors' readings in place ("nan": counts as measured)."""
+        for i, fault in self.faults.items():
+            if fault == "dropout":
+                raws[i] = 0
+                forces[i] = math.nan
+            elif fault == "stuck":
+                raw = raws[i] = self._last_raw[i]
+                forces[i] = self._force_of_count[i][raw]
+            elif fault == "out_of_range":
+                raws[i] = ADC_MAX
+                forces[i] = math.nan
+            else:  # "nan"
+                forces[i] = math.nan

@@ -19,20 +19,27 @@ RELAX_G = (0.10, 0.06, 0.06)  #: g∞ = 0.78: a held indentation loses 22 % of i
 
 
 class Tissue:
-    """The tissue under one sensor; ``step`` advances it and returns the contact force (N)."""
+    """The tissue under one sensor; ``step`` advances it and returns the contact force (N).
 
-    __slots__ = ("_a", "_b", "_dt", "_g", "_ginf", "_h1", "_h2", "_h3", "f_el", "force_n", "scale")
+    The relaxation weights and decays are kept as separate attributes (not tuples) and the
+    elastic law is written out in each method: the plant calls these a few times per sensor and
+    5 ms sample, where the look-ups and calls cost more than the arithmetic.
+    """
+
+    __slots__ = (
+        "_a1", "_a2", "_a3", "_b1", "_b2", "_b3", "_dt", "_ginf", "_h1", "_h2", "_h3",
+        "f_el", "force_n", "scale",
+    )
 
     def __init__(self, scale: float, dt_s: float) -> None:
         self.scale = scale
         self._dt = dt_s
-        self._g = RELAX_G
         self._ginf = 1.0 - sum(RELAX_G)
-        self._a = tuple(math.exp(-dt_s / tau) for tau in RELAX_TAU_S)
+        a = [math.exp(-dt_s / tau) for tau in RELAX_TAU_S]
         # weight of the step's elastic-force change in each term (exact for a linear ramp)
-        self._b = tuple(
-            g * (1.0 - a) * tau / dt_s for g, a, tau in zip(RELAX_G, self._a, RELAX_TAU_S, strict=True)
-        )
+        b = [g * (1.0 - ai) * tau / dt_s for g, ai, tau in zip(RELAX_G, a, RELAX_TAU_S, strict=True)]
+        self._a1, self._a2, self._a3 = a
+        self._b1, self._b2, self._b3 = b
         self._h1 = self._h2 = self._h3 = 0.0
         self.f_el = 0.0
         self.force_n = 0.0
@@ -51,16 +58,16 @@ class Tissue:
 
     def step(self, d_mm: float) -> float:
         """Advance one step to indentation ``d_mm``; returns the contact force (N, ≥ 0)."""
-        f_new = self.elastic_n(d_mm)
+        f_new = (
+            self.scale * (K1_N_PER_MM * d_mm + K2_N_PER_MM2 * d_mm * d_mm) if d_mm > 0.0 else 0.0
+        )
         df = f_new - self.f_el
-        a1, a2, a3 = self._a
-        b1, b2, b3 = self._b
-        self._h1 = self._h1 * a1 + b1 * df
-        self._h2 = self._h2 * a2 + b2 * df
-        self._h3 = self._h3 * a3 + b3 * df
+        h1 = self._h1 = self._h1 * self._a1 + self._b1 * df
+        h2 = self._h2 = self._h2 * self._a2 + self._b2 * df
+        h3 = self._h3 = self._h3 * self._a3 + self._b3 * df
         self.f_el = f_new
         # the body cannot pull the keel: a sensor reads no less than zero
-        f = self._ginf * f_new + self._h1 + self._h2 + self._h3
+        f = self._ginf * f_new + h1 + h2 + h3
         if f_new <= 0.0 or f < 0.0:
             f = 0.0
         self.force_n = f
@@ -68,11 +75,13 @@ class Tissue:
 
     def force_at(self, d_mm: float) -> float:
         """Force (N) this step would give at indentation ``d_mm``, without advancing."""
-        df = self.elastic_n(d_mm) - self.f_el
+        if d_mm <= 0.0:
+            return 0.0
+        df = self.scale * (K1_N_PER_MM * d_mm + K2_N_PER_MM2 * d_mm * d_mm) - self.f_el
         f = (
             self._ginf * (self.f_el + df)
-            + self._h1 * self._a[0] + self._b[0] * df
-            + self._h2 * self._a[1] + self._b[1] * df
-            + self._h3 * self._a[2] + self._b[2] * df
+            + self._h1 * self._a1 + self._b1 * df
+            + self._h2 * self._a2 + self._b2 * df
+            + self._h3 * self._a3 + self._b3 * df
         )
-        return max(f, 0.0) if d_mm > 0.0 else 0.0
+        return f if f > 0.0 else 0.0

@@ -1,5 +1,6 @@
-"""Regenerates device/protocol_vectors.json: ``.venv/bin/python -m tests.device.gen_protocol_vectors``.
+"""Regenerates device/protocol_vectors.json.
 
+Usage: ``.venv/bin/python -m tests.device.gen_protocol_vectors``.
 Run it only after a deliberate change of the wire format (and bump PROTOCOL_VERSION); the tests
 check the file against the encoder, the decoder and an independent reference encoder.
 """
@@ -17,6 +18,7 @@ from device.frames import CommandFrame, Fault, SensorFrame, Status
 from device.framing import CRC_SIZE, ESCAPED_ESC, ESCAPED_FLAG, HEADER_SIZE, build_frame
 from device.protocol import (
     CRC_CHECK,
+    MESSAGE_TYPES,
     PROTOCOL_VERSION,
     AckMsg,
     AckResult,
@@ -26,7 +28,6 @@ from device.protocol import (
     Decoder,
     FaultCode,
     FaultMsg,
-    MESSAGE_TYPES,
     HelloMsg,
     IdentifyMsg,
     Message,
@@ -89,7 +90,11 @@ FRAMES: list[tuple[str, str, Message]] = [
         "board → host: a HELLO with version 2 refused",
         AckMsg(1, 0, MsgType.HELLO, AckResult.VERSION_MISMATCH, int(Status.DEADMAN)),
     ),
-    ("sensor_nan", "board → host: a report with P2,1 saturated (NaN)", SensorMsg(2, sensor_example())),
+    (
+        "sensor_nan",
+        "board → host: a report with P2,1 saturated (NaN)",
+        SensorMsg(2, sensor_example()),
+    ),
     (
         "command_move",
         "host → board: joint 1 open, valve 6.25 V (extend)",
@@ -221,17 +226,25 @@ def streams() -> list[dict[str, Any]]:
     return [
         _stream("garbage_then_frame", "noise, then a HELLO", bytes.fromhex("00ff7d5e13") + hello),
         _stream("idle_flags", "two idle flags, then a HELLO", b"\x7e\x7e" + hello),
-        _stream("crc_error", "a HELLO with its last CRC bit flipped, then a COMMAND", bad_crc + cmd),
+        _stream(
+            "crc_error", "a HELLO with its last CRC bit flipped, then a COMMAND", bad_crc + cmd
+        ),
         _stream("truncated", "the first 20 bytes of a SENSOR, then a COMMAND", sensor[:20] + cmd),
-        _stream("length_error", "LEN = 0x7C (> 64), then a HELLO", bytes.fromhex("7e7c0000") + hello),
-        _stream("bad_escape", "7D followed by 0x00, then a HELLO", bytes.fromhex("7e017d00") + hello),
+        _stream(
+            "length_error", "LEN = 0x7C (> 64), then a HELLO", bytes.fromhex("7e7c0000") + hello
+        ),
+        _stream(
+            "bad_escape", "7D followed by 0x00, then a HELLO", bytes.fromhex("7e017d00") + hello
+        ),
         _stream(
             "bad_payload",
             "a CRC-good COMMAND with lift = 2, then a HELLO",
             build_frame(4, MsgType.COMMAND, bytes.fromhex("8813000200")) + hello,
         ),
         _stream(
-            "unknown_type", "a CRC-good frame of TYPE 0x55, then a HELLO", build_frame(4, 0x55, b"") + hello
+            "unknown_type",
+            "a CRC-good frame of TYPE 0x55, then a HELLO",
+            build_frame(4, 0x55, b"") + hello,
         ),
         _stream(
             "sequence_gap",

@@ -1,4 +1,4 @@
-"""Wire protocol: test vectors both ways, round trips, encode-time validation, every decoder counter."""
+"""Wire protocol: vectors both ways, round trips, encode-time validation, every decoder counter."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ from device.protocol import (
     BoardIdentity,
     CommandMsg,
     Decoder,
+    DecoderStats,
     FaultMsg,
     HelloMsg,
     IdentifyMsg,
@@ -103,6 +104,90 @@ def ref_payload(msg_type: str, w: dict[str, Any]) -> bytes:
         return u(w["board_time_us"], 4) + u(w["faults"], 2) + u(w["code"], 2) + w["text"].encode()
     assert msg_type == "ACK"
     return u(w["ref_seq"], 2) + u(w["ref_type"], 1) + u(w["result"], 1) + u(w["status"], 2)
+
+
+class SpecReceiver:
+    """PROTOCOL.md §4's byte-wise C state machine, transcribed line by line."""
+
+    def __init__(self, accept: frozenset[int] | None = None) -> None:
+        self.stats = DecoderStats().as_dict()
+        self.out: list[Message] = []
+        self.accept = accept
+        self.in_frame = self.esc = self.quiet = False
+        self.buf = bytearray()
+        self.w = 0
+        self.last: int | None = None
+
+    def feed(self, data: bytes) -> list[Message]:
+        for b in data:
+            self.rx_byte(b)
+        out, self.out = self.out, []
+        return out
+
+    def drop(self) -> None:
+        self.stats["bytes_discarded"] += self.w
+        self.in_frame, self.quiet = False, True
+
+    def rx_byte(self, b: int) -> None:
+        st = self.stats
+        st["bytes_received"] += 1
+        if b == 0x7E:
+            if self.in_frame:
+                if self.buf or self.esc:
+                    st["length_errors"] += 1
+                st["bytes_discarded"] += self.w
+            self.in_frame, self.esc, self.quiet, self.w = True, False, False, 1
+            self.buf.clear()
+            return
+        if not self.in_frame:
+            st["bytes_discarded"] += 1
+            if not self.quiet:
+                st["garbage_runs"] += 1
+                self.quiet = True
+            return
+        self.w += 1
+        if self.esc:
+            if b not in (0x5D, 0x5E):
+                st["length_errors"] += 1
+                self.drop()
+                return
+            b ^= 0x20
+            self.esc = False
+        elif b == 0x7D:
+            self.esc = True
+            return
+        self.buf.append(b)
+        if len(self.buf) == 1 and b > 64:
+            st["length_errors"] += 1
+            self.drop()
+        elif len(self.buf) == self.buf[0] + 6:
+            self.handle_frame(bytes(self.buf))
+
+    def handle_frame(self, body: bytes) -> None:
+        st = self.stats
+        if ref_crc(body[:-2]) != body[-2] | body[-1] << 8:
+            st["crc_errors"] += 1
+            return self.drop()
+        seq, msg_type = body[1] | body[2] << 8, body[3]
+        if self.last is not None and (gap := (seq - self.last - 1) % 65536):
+            st["sequence_errors"] += 1
+            st["frames_missed"] += gap if gap < 32768 else 0
+        self.last = seq
+        if msg_type not in set(MsgType):
+            st["unknown_type"] += 1
+            return self.drop()
+        if self.accept is not None and msg_type not in self.accept:
+            st["unexpected_type"] += 1
+            return self.drop()
+        msg = codec.PAYLOAD_DECODERS[msg_type](seq, body[4:-2])
+        if msg is None:
+            st["bad_payload"] += 1
+            return self.drop()
+        st["frames_ok"] += 1
+        st["bytes_ok"] += self.w
+        self.in_frame, self.quiet = False, False
+        self.out.append(msg)
+        return None
 
 
 def msg_from_vector(v: dict[str, Any]) -> Message:
@@ -195,6 +280,8 @@ def test_stream_vectors(stream: dict[str, Any]) -> None:
     one_by_one = Decoder()
     assert [m for b in data for m in one_by_one.feed(bytes([b]))] == got
     assert one_by_one.stats == decoder.stats
+    spec = SpecReceiver()
+    assert spec.feed(data) == got and spec.stats == decoder.stats.as_dict()
 
 
 def codec_type(msg: Message) -> str:
@@ -203,8 +290,14 @@ def codec_type(msg: Message) -> str:
 
 # --- round trips and edge values ---
 
-SENSOR = msg_from_vector(FRAME_VECTORS["sensor_nan"])
-assert isinstance(SENSOR, SensorMsg)
+
+def _sensor_vector() -> SensorMsg:
+    msg = msg_from_vector(FRAME_VECTORS["sensor_nan"])
+    assert isinstance(msg, SensorMsg)
+    return msg
+
+
+SENSOR = _sensor_vector()
 EDGE_FRAME = SensorFrame(
     raw=(0, 4095, 0x7E, 0x7D, 0x7D7, 1, 2),
     force_n=(-32.768, 32.766, math.nan, math.nan, 0.0, -0.001, 0.001),
@@ -268,7 +361,8 @@ def test_board_time_wraps_modulo_2_32() -> None:
 
 def test_rounding_is_half_away_from_zero() -> None:
     round_ = codec._round_half_away
-    assert [round_(x) for x in (0.5, 1.5, 2.5, -0.5, -2.5, 2.4999, -2.4999)] == [1, 2, 3, -1, -3, 2, -2]
+    ties = (0.5, 1.5, 2.5, -0.5, -2.5, 2.4999, -2.4999)
+    assert [round_(x) for x in ties] == [1, 2, 3, -1, -3, 2, -2]
     (got,) = Decoder().feed(encode_command(CommandFrame(5.0004, 1, 0, False, 1)))
     assert isinstance(got, CommandMsg) and got.frame.valve_v == 5.0
 
@@ -453,7 +547,8 @@ def test_split_feeds_give_the_same_result(chunk: int) -> None:
 
 
 def test_frame_found_right_after_garbage_with_flags_and_escapes() -> None:
-    for garbage in (b"\x7e", b"\x7e\x05", b"\x7d", b"\x7e\x7d", b"\x7e\x3f\x00\x7d\x5e", bytes(200)):
+    garbages = (b"\x7e", b"\x7e\x05", b"\x7d", b"\x7e\x7d", b"\x7e\x3f\x00\x7d\x5e", bytes(200))
+    for garbage in garbages:
         d = Decoder()
         assert d.feed(garbage) == []
         assert d.feed(HELLO) == [HelloMsg(5)], garbage.hex()
