@@ -96,19 +96,31 @@ def _add_run_arguments(p: argparse.ArgumentParser, default_strategies: str) -> N
         f"(default {default_strategies})",
     )
     p.add_argument(
-        "--target", type=number(3.0, 8.0, "N"), default=None, metavar="N",
+        "--target",
+        type=number(3.0, 8.0, "N"),
+        default=None,
+        metavar="N",
         help="target contact force, 3-8 N (default 6)",
     )
     p.add_argument(
-        "--hold-s", type=number(0.0, 600.0, "s"), default=10.0, metavar="S",
+        "--hold-s",
+        type=number(0.0, 600.0, "s"),
+        default=10.0,
+        metavar="S",
         help="hold after the fit, s (default 10)",
     )
     p.add_argument(
-        "--seed", type=number(0, 2**32 - 1, integer=True), default=0, metavar="N",
+        "--seed",
+        type=number(0, 2**32 - 1, integer=True),
+        default=0,
+        metavar="N",
         help="plant seed (sensor noise, bias, breathing phase), shared by every run (default 0)",
     )
     p.add_argument(
-        "--workers", type=number(1, 64, integer=True), default=2, metavar="N",
+        "--workers",
+        type=number(1, 64, integer=True),
+        default=2,
+        metavar="N",
         help="worker processes (default 2)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON document, nothing else")
@@ -130,19 +142,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_run_arguments(cmp, "cic,avic,favic,avic_b110")
     cmp.add_argument(
-        "--noise", type=number(0.0, 5.0, "N rms"), default=None, metavar="N_RMS",
+        "--noise",
+        type=number(0.0, 5.0, "N rms"),
+        default=None,
+        metavar="N_RMS",
         help="sensor noise, N rms (default: the plant's, 0.1)",
     )
     cmp.add_argument(
-        "--tissue-scale", type=number(0.0, 10.0, lo_open=True), default=1.0, metavar="X",
+        "--tissue-scale",
+        type=number(0.0, 10.0, lo_open=True),
+        default=1.0,
+        metavar="X",
         help="multiply every patient's tissue stiffness (default 1)",
     )
     cmp.add_argument(
-        "--breathing-scale", type=number(0.0, 10.0), default=1.0, metavar="X",
+        "--breathing-scale",
+        type=number(0.0, 10.0),
+        default=1.0,
+        metavar="X",
         help="multiply every patient's breathing motion (default 1)",
     )
     cmp.add_argument(
-        "--plot", metavar="DIR",
+        "--plot",
+        metavar="DIR",
         help="write fig7_<patient>.png (tracking, strategies overlaid) and fig8_bars.png",
     )
     cmp.set_defaults(handler=_cmd_compare)
@@ -155,14 +177,33 @@ def build_parser() -> argparse.ArgumentParser:
         "force and fitted count per point.",
     )
     _add_run_arguments(sw, "favic")
-    sw.add_argument("--tissue", type=number_list(0.0, 10.0, lo_open=True), default=None,
-                    metavar="LIST", help="tissue scales (default 0.3,0.5,1,2,3)")
-    sw.add_argument("--breathing", type=number_list(0.0, 10.0), default=None, metavar="LIST",
-                    help="breathing scales (default 1,3)")
-    sw.add_argument("--noise", type=number_list(0.0, 5.0, "N rms"), default=None, metavar="LIST",
-                    help="sensor noise levels, N rms (default 0.1,0.3,0.5)")
-    sw.add_argument("--grid", choices=("axes", "full"), default="axes",
-                    help="axes: one axis at a time plus the worst corners (default); full: product")
+    sw.add_argument(
+        "--tissue",
+        type=number_list(0.0, 10.0, lo_open=True),
+        default=None,
+        metavar="LIST",
+        help="tissue scales (default 0.3,0.5,1,2,3)",
+    )
+    sw.add_argument(
+        "--breathing",
+        type=number_list(0.0, 10.0),
+        default=None,
+        metavar="LIST",
+        help="breathing scales (default 1,3)",
+    )
+    sw.add_argument(
+        "--noise",
+        type=number_list(0.0, 5.0, "N rms"),
+        default=None,
+        metavar="LIST",
+        help="sensor noise levels, N rms (default 0.1,0.3,0.5)",
+    )
+    sw.add_argument(
+        "--grid",
+        choices=("axes", "full"),
+        default="axes",
+        help="axes: one axis at a time plus the worst corners (default); full: product",
+    )
     sw.set_defaults(handler=_cmd_sweep)
     return parser
 
@@ -237,8 +278,14 @@ def _cmd_sweep(args: argparse.Namespace, prog: str) -> int:
         noise=args.noise or s.DEFAULT_NOISE,
     )
     points = s.full_grid(axes) if args.grid == "full" else s.axes_grid(axes)
-    report = s.sweep(patients, args.strategies, points, _settings(args), workers=args.workers,
-                     patients_source=args.patients or "table2")
+    report = s.sweep(
+        patients,
+        args.strategies,
+        points,
+        _settings(args),
+        workers=args.workers,
+        patients_source=args.patients or "table2",
+    )
     print(c.dumps_json(report.to_document()) if args.json else s.format_sweep(report))
     return 1 if report.errors else 0
 
@@ -256,6 +303,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `shieldcare compare | head`: the reader left, not an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so the interpreter's final flush stays quiet
+        return 141
     return code
 
 

@@ -14,14 +14,15 @@ k_l = 50 — and the two principles of the rules. The choices it leaves open are
   1/6 of the range), sigma = ``width_frac`` × spacing = 0.5 × spacing: neighbours cross at
   exp(−0.5) ≈ 0.61 of their peak, so inside the universes the nearest grade of each input fires
   at ≥ 0.61 and the rule base never goes silent.
-* The rule table, with i, j ∈ {−3…+3} the grade indices of δ_f and δ_fc:
-  ΔB = sat(−i + 2j), ΔK = sat(−2i + j) (sat clips to −3…+3). While the force rises towards the
-  target (δ_f < 0, δ_fc > 0) it raises both damping and stiffness, braking the joint before it
-  overshoots — the mixed quadrant the paper's principles leave open, and the one that decides the
-  overshoot (DESIGN.md §2). In the same-sign quadrants it follows the principles where the two
-  inputs are of comparable size (both positive: larger b, smaller k; both negative: the reverse);
-  where one input dominates by a factor ≥ 2 the dominant input's own sign wins (see
-  ``PRINCIPLE_EXCEPTIONS``), but ΔB − ΔK always has the principle's sign.
+* The rule table (i, j = grade indices −3…+3 of δ_f and δ_fc; ΔB, ΔK the output grades) is
+  written out below and explained in docs/CONTROL.md. It keeps both of the paper's principles in
+  every same-sign cell — too much force and rising (i, j > 0): larger b, smaller k; too little
+  and falling (i, j < 0): smaller b, larger k — and fills the cells the paper leaves open so the
+  joint is braked while the force rises toward the target (i < 0, j > 0: larger b and k) and is
+  left at its base impedance near the target (i, j ≈ 0: Z, Z), where a changed k would shift the
+  force the joint settles at. A first table of the form ΔB = sat(−i + 2j), ΔK = sat(−2i + j)
+  (DESIGN.md §2) braked well but kept k raised below the target and left the final approach to
+  the slow adaptation; see docs/CONTROL.md "Rule table".
 """
 
 from __future__ import annotations
@@ -89,18 +90,8 @@ def sat(index: int) -> int:
     return max(-3, min(3, index))
 
 
-def delta_b_index(i: int, j: int) -> int:
-    """Output grade index of ΔB for δ_f grade index i and δ_fc grade index j: sat(−i + 2j)."""
-    return sat(-i + 2 * j)
-
-
-def delta_k_index(i: int, j: int) -> int:
-    """Output grade index of ΔK for δ_f grade index i and δ_fc grade index j: sat(−2i + j)."""
-    return sat(-2 * i + j)
-
-
-# Rows: δ_f grade NB…PB; columns: δ_fc grade NB…PB. Equal to delta_b_index / delta_k_index
-# (checked by tests/control/test_fuzzy.py); written out so the table can be read and reviewed.
+# Rows: δ_f grade NB…PB; columns: δ_fc grade NB…PB. Checked against the paper's principles by
+# tests/control/test_fuzzy.py.
 DELTA_B_TABLE: tuple[tuple[str, ...], ...] = (
     ("NS", "NS", "NS", "Z", "PB", "PB", "PB"),  # δ_f NB
     ("NM", "NM", "NS", "NS", "PB", "PB", "PB"),  # δ_f NM
@@ -122,14 +113,6 @@ DELTA_K_TABLE: tuple[tuple[str, ...], ...] = (
     ("NS", "NS", "Z", "Z", "NM", "NB", "NB"),  # δ_f PB
 )
 """ΔK output grade for each (δ_f grade, δ_fc grade)."""
-
-PRINCIPLE_EXCEPTIONS: frozenset[tuple[int, int]] = frozenset(
-    {(2, 1), (3, 1), (1, 2), (1, 3), (-2, -1), (-3, -1), (-1, -2), (-1, -3)}
-)
-"""Same-sign cells (i, j) where the literal principle (both > 0 → ΔB > Z and ΔK < Z; both < 0 →
-ΔB < Z and ΔK > Z) does not hold for one of the two outputs: one input is at least twice the
-other, and that output is Z or has the dominant input's sign. Pinned by a test."""
-
 
 def rules() -> list[tuple[str, str, str, str]]:
     """The 49 rules as (δ_f grade, δ_fc grade, ΔB grade, ΔK grade), row-major."""
@@ -169,7 +152,7 @@ def rules_markdown(spec: FuzzySpec | None = None) -> str:
         [
             *lines,
             "",
-            "ΔB = sat(−i + 2j), ΔK = sat(−2i + j); i, j = grade index (−3…+3) of δ_f, δ_fc.",
+            "Rows: δ_f grade; columns: δ_fc grade; cells: the output grade of ΔB or ΔK.",
             "",
             _markdown_table("ΔB", DELTA_B_TABLE),
             "",

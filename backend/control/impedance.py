@@ -78,6 +78,9 @@ class ImpedanceLaw:
     def update(self, force_n: float, target_n: float, dt_s: float) -> float:
         """Advance one sample with the measured force (N); returns e (rad)."""
         p = self.p
+        if not math.isfinite(force_n):
+            # no information this sample: hold the correction; the safety supervisor acts
+            return self.e_rad
         df = force_n - target_n  # Δf = f_e − f_d
         # δ_fc: the error's rate of change, first-order low-passed (eq. 6)
         if self._prev_df is None:
@@ -96,7 +99,7 @@ class ImpedanceLaw:
             k_v = max(p.k0 + dk_f, p.k_min)
         self.b_v = b_v
         self.k_v = k_v
-        if self.adaptive and self.integrate:
+        if self.adaptive and self.integrate and abs(df) <= p.adapt_band_n:
             # eq. 5 per unit time: every λ seconds add σ·(f_d − f_e)·λ/b0 (and η, k0)
             self._lam_acc += dt_s
             if self._lam_acc >= p.lam_s - 1e-12:
@@ -106,7 +109,8 @@ class ImpedanceLaw:
         bias = p.b0 * self.phi_b + p.k0 * self.phi_k
         # backward Euler of m·ë + b_v·ė + k_v·e = Δf − bias
         m = p.m0
-        de = (m * self.de_rad_s / dt_s + df - bias - k_v * self.e_rad) / (m / dt_s + b_v + k_v * dt_s)
+        num = m * self.de_rad_s / dt_s + df - bias - k_v * self.e_rad
+        de = num / (m / dt_s + b_v + k_v * dt_s)
         if not math.isfinite(de):
             de = 0.0
         self.de_rad_s = de

@@ -11,7 +11,7 @@ figure             definition                           window
 contact_s          first of 3 samples in a row > thr    [move_start_s, end_s]
 steady_start_s     first t with every sample in band    [t, t + band_hold_s] ⊆ [contact_s, end_s]
 rmse_n             eq. 8                                [steady_start_s, end_s]
-rmse_contact_n     eq. 8                                [contact_s, end_s]
+rmse_contact_n     eq. 8                                [contact_s, contact_end_s or end_s]
 f_ss_n             mean force                           [end_s − ss_window_s, end_s]
 f_max_n            max force                            [contact_s, end_s]
 overshoot_pct      eq. 9, floored at 0                  f_max_n and f_ss_n
@@ -185,12 +185,16 @@ def joint_metrics(
     band_frac: float = BAND_FRAC,
     band_hold_s: float = BAND_HOLD_S,
     ss_window_s: float = SS_WINDOW_S,
+    contact_end_s: float | None = None,
 ) -> JointMetrics:
     """Metrics of one joint's fit from its true contact force (see the module table).
 
     ``move_start_s`` is when the joint started moving, ``end_s`` when its regulation ended (the
     joint locked). RMSE is eq. 8, overshoot eq. 9 with F_ss the mean of the last ``ss_window_s``.
-    Raises ValueError on a malformed record or window.
+    ``contact_end_s`` (default ``end_s``) ends the window of ``rmse_contact_n``: the fit
+    comparison takes it to the end of the run, through the hold, so that it says how well the
+    joint tracked from first touch to the end of care. Raises ValueError on a malformed record
+    or window.
     """
     t, f = _as_record(t_s, force_n)
     _check_window(move_start_s, end_s, target_n)
@@ -212,7 +216,10 @@ def joint_metrics(
     in_contact = f[i_contact : move.stop]
     f_max = _max(in_contact)
     overshoot = max(0.0, (f_max - f_ss) / f_ss * 100.0) if f_ss > 0.0 else nan
-    rmse_contact = _rmse(in_contact - target_n)
+    if contact_end_s is None or contact_end_s <= end_s:
+        rmse_contact = _rmse(in_contact - target_n)
+    else:
+        rmse_contact = _rmse(f[i_contact : _window(t, move_start_s, contact_end_s).stop] - target_n)
 
     i_steady = _find_steady_start(t, f, i_contact, target_n, end_s, band_frac, band_hold_s)
     if i_steady is None:

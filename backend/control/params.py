@@ -6,14 +6,14 @@ paper's Nm/rad with a unit lever); forces in N, angles in deg unless named ``_ra
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from backend.control.fuzzy_rules import FuzzySpec
 
 
-class Strategy(str, Enum):
+class Strategy(StrEnum):
     """The three force-control laws of the paper, and AVIC with FAVIC's largest damping."""
 
     CIC = "cic"
@@ -35,6 +35,9 @@ class ImpedanceParams(BaseModel):
     eta: float = Field(0.2, ge=0, le=5, description="stiffness renewal rate η")
     b_l: float = Field(30.0, ge=0, le=200, description="fuzzy damping output limit")
     k_l: float = Field(50.0, ge=0, le=200, description="fuzzy stiffness output limit")
+    #: the adaptation integrates only while |f_e − f_d| is below this (N): no wind-up during
+    #: the rise after contact (conditional integration)
+    adapt_band_n: float = Field(12.0, gt=0, le=20, description="adaptation band, N")
     b_min: float = Field(10.0, gt=0, description="floor on the varied damping (stability)")
     k_min: float = Field(5.0, gt=0, description="floor on the varied stiffness (stability)")
     rate_filter_s: float = Field(0.02, gt=0, le=1, description="δ_fc low-pass time constant")
@@ -86,6 +89,7 @@ class SequencerParams(BaseModel):
     reanchor_frac: float = Field(1.0, ge=0, le=1)
     reanchor_offset_deg: float = Field(0.0, ge=-5, le=5)
     lock_band_frac: float = Field(0.02, gt=0, le=0.2)
+    band_stay_factor: float = Field(1.5, ge=1.0, le=5.0)
     lock_dwell_s: float = Field(1.0, ge=0.05, le=10)
     regulate_timeout_s: float = Field(3.0, gt=0, le=30)
     #: after the timeout, a joint whose force lies in this band (the comfortable 3–8 N, a

@@ -3,7 +3,8 @@
 Pure code, independent of the controller: no I/O, no threads, no clock — the loop hands in each
 cycle's board frame and what it is doing, and gets back the new trips. Rules ([§5 bullet]):
 
-* FORCE_CEILING — any sensor's force above ``ceiling_n`` (default 8 N, never above 10 N); targets
+* FORCE_CEILING — any sensor's force above ``ceiling_n`` (default 8 N, never above 10 N) for
+  ``ceiling_samples`` frames in a row (2: one noisy sample is not a press); targets
   are accepted only in 3–8 N (``validate_target_force``) [hard force ceiling].
 * FORCE_RATE — the moving joint, in contact, rises faster than ``force_rate_limit_n_s``,
   measured (F[n] − F[n−4]) / (4·dt) [rate limits on force near contact].
@@ -64,6 +65,7 @@ class SafetyLimits:
     """The supervisor's limits (forces N, pressures kPa, speeds per s, cycles of ``dt_s``)."""
 
     ceiling_n: float = 8.0
+    ceiling_samples: int = 2  #: consecutive frames above the ceiling that make a trip
     target_min_n: float = 3.0
     target_max_n: float = 8.0
     contact_threshold_n: float = 0.15
@@ -230,6 +232,7 @@ class SafetySupervisor:
         self._stale = 0
         self._late = 0
         self._last_raw: list[int] = [-1] * N_SENSORS
+        self._over_ceiling: list[int] = [0] * N_SENSORS
         self._same_raw = [0] * N_SENSORS  # fresh frames in a row with this raw while moving
         self._f_hist = [[math.nan] * _HIST for _ in range(N_JOINTS)]
         self._a_hist = [[math.nan] * _HIST for _ in range(N_JOINTS)]
@@ -340,6 +343,7 @@ class SafetySupervisor:
         ceiling = lim.ceiling_n
         stuck = lim.stuck_cycles
         last_raw, same_raw = self._last_raw, self._same_raw
+        over = self._over_ceiling
         forces = frame.force_n
         isfinite = math.isfinite
         for s, raw in enumerate(frame.raw):
@@ -349,7 +353,13 @@ class SafetySupervisor:
                 why = " (beyond its range: possibly too much force)" if raw >= RAW_MAX_VALID else ""
                 self._trip(out, TripCode.SENSOR_INVALID, joint, s, _MSG_INVALID, why=why)
             elif f > ceiling:
-                self._trip(out, TripCode.FORCE_CEILING, joint, s, _MSG_CEILING, value=f)
+                # one sample above the ceiling can be sensor noise (0.1–0.5 N rms); a press
+                # lasts: ``ceiling_samples`` frames in a row (10 ms at 200 Hz by default)
+                over[s] += 1
+                if over[s] >= lim.ceiling_samples:
+                    self._trip(out, TripCode.FORCE_CEILING, joint, s, _MSG_CEILING, value=f)
+            else:
+                over[s] = 0
             if joint == moving:
                 same_raw[s] = same_raw[s] + 1 if raw == last_raw[s] and same_raw[s] else 1
                 if same_raw[s] >= stuck:

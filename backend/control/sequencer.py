@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 from backend.control.fuzzy_fast import FastFuzzy
 from backend.control.impedance import ImpedanceLaw
@@ -33,9 +33,12 @@ from device.geometry import JOINT_RANGE_DEG, angle_to_stroke_mm, dangle_dstroke_
 
 DT_S = 0.005
 RETRACTED_MM = 0.5  #: a stroke below this counts as fully retracted
+VENT_VALVE_V = 0.0  #: valve fully open toward retraction
+ALL_JOINTS_MASK = (1 << N_JOINTS) - 1
+VENTED_DEG = 0.3  #: every joint below this angle: venting is complete
 
 
-class Phase(str, Enum):
+class Phase(StrEnum):
     """Where the sequencer is as a whole."""
 
     IDLE = "idle"
@@ -43,10 +46,11 @@ class Phase(str, Enum):
     HOLDING = "holding"
     RETRACTING = "retracting"
     RETRACTED = "retracted"
+    VENTING = "venting"  #: safe state after a safety trip: every cylinder open, valve retracting
     ABORTED = "aborted"
 
 
-class JointPhase(str, Enum):
+class JointPhase(StrEnum):
     """Where one joint is."""
 
     IDLE = "idle"
@@ -149,9 +153,30 @@ class FitSequencer:
         self.start_retract(t_s)
         self.phase = Phase.RETRACTING
 
+    def vent(self, t_s: float, reason: str, joint: int | None = None) -> None:
+        """Safe state after a safety trip (DESIGN.md §5): release force at once.
+
+        Every solenoid opens and the valve drives full toward retraction, so all four cylinders
+        back off together (the one valve's flow is shared) — never freeze a pressing shield.
+        """
+        if self.phase is not Phase.VENTING:
+            self.abort_reason = reason
+            self._emit(t_s, "venting", joint, reason)
+        self.phase = Phase.VENTING
+        self.active = None
+        for jc in self.joints:
+            jc.phase = JointPhase.RETRACT
+
     # -- the 200 Hz step ----------------------------------------------------------------------
     def update(self, frame: SensorFrame, t_s: float) -> Actuation:
         """One sample: read the frame, advance the active joint, return the actuation."""
+        if self.phase is Phase.VENTING:
+            if max(frame.angle_deg) <= VENTED_DEG:
+                for jc in self.joints:
+                    jc.phase = JointPhase.STOWED
+                self.phase = Phase.RETRACTED
+                self._emit(t_s, "vented", None, "all joints released")
+            return Actuation(VENT_VALVE_V, ALL_JOINTS_MASK)
         forces = self._joint_forces(frame)
         sp = self.params.sequencer
         a_lock = DT_S / (0.05 + DT_S)
@@ -252,7 +277,10 @@ class FitSequencer:
             )
             dwell = sp.lock_dwell_s if ph is JointPhase.REGULATE else sp.trim_dwell_s
             timeout = sp.regulate_timeout_s if ph is JointPhase.REGULATE else sp.trim_timeout_s
-            if abs(jc.force_f - self.target_n) <= band:
+            # enter the band at ±band, stay in it within ±band × stay_factor (hysteresis),
+            # so a force resting near the band's edge does not restart the dwell
+            dev = abs(jc.force_f - self.target_n)
+            if dev <= band or (jc.band_since is not None and dev <= band * sp.band_stay_factor):
                 if jc.band_since is None:
                     jc.band_since = t_s
                 if t_s - jc.band_since >= dwell - 1e-9:
@@ -281,7 +309,7 @@ class FitSequencer:
                     )
         elif ph is JointPhase.RETRACT:
             jc.cmd_deg = max(jc.cmd_deg - sp.retract_speed_deg_s * DT_S, 0.0)
-            if jc.cmd_deg <= 0.0 and angle <= 0.2 or t_s - jc.t_phase > 6.0:
+            if (jc.cmd_deg <= 0.0 and angle <= 0.2) or t_s - jc.t_phase > 6.0:
                 jc.phase = JointPhase.STOWED
                 self.active = None
                 self._emit(t_s, "joint_retracted", jc.joint, f"joint {jc.joint} retracted")

@@ -8,6 +8,9 @@ plant seed, so every strategy meets the same sensor noise and bias (common rando
 
 A fit that ends ``aborted`` (no contact, could not settle …) is reported with its reason; a run
 that raises is reported as ``error`` with the exception, and the comparison goes on.
+
+Runtime (2 cores, 2 workers): the default 4 strategies × 10 patients with a 10 s hold take
+~7.5 s of CPU, 3.6–4 s wall on an idle machine; ``--plot`` adds ~0.6 s of CPU a figure.
 """
 
 from __future__ import annotations
@@ -232,7 +235,10 @@ class Runner:
 
     def __exit__(self, *exc: object) -> None:
         if self._pool is not None:
-            self._pool.terminate() if exc[0] is not None else self._pool.close()
+            if exc[0] is not None:  # interrupted or failed: do not wait for the queue
+                self._pool.terminate()
+            else:
+                self._pool.close()
             self._pool.join()
             self._pool = None
 
@@ -502,6 +508,13 @@ def compare(
 
 
 # -- output ---------------------------------------------------------------------------------
+def plural(n: int, word: str) -> str:
+    """``3 runs``, ``1 run``, ``2 strategies``."""
+    if n == 1:
+        return f"1 {word}"
+    return f"{n} {word[:-1] + 'ies' if word.endswith('y') else word + 's'}"
+
+
 def _fmt(v: object, digits: int) -> str:
     return f"{float(v):.{digits}f}" if _finite(v) else "-"  # type: ignore[arg-type]
 
@@ -537,14 +550,14 @@ def _outcome_text(summ: dict[str, Any]) -> str:
 
 def format_strategy_table(strategy: str, summ: dict[str, Any]) -> list[str]:
     """The per-joint table of one strategy: mean and max over the patients."""
-    lines = [f"{strategy.upper()}: {summ['runs']} runs, {_outcome_text(summ)}"]
-    head1 = "  joint " + "".join(f"{title:<18}" for _, title, _ in TABLE_FIGURES)
-    head2 = "        " + "".join(f"{'mean':>7} {'max':>7}   " for _ in TABLE_FIGURES)
+    lines = [f"{strategy.upper()}: {plural(summ['runs'], 'run')}, {_outcome_text(summ)}"]
+    head1 = "  joint " + "".join(f"{title:>17} " for _, title, _ in TABLE_FIGURES)
+    head2 = "        " + "".join(f"{'mean':>8} {'max':>8} " for _ in TABLE_FIGURES)
     lines += [head1.rstrip(), head2.rstrip()]
     rows = [(str(pj["joint"]), pj) for pj in summ["per_joint"]] + [("all", summ)]
     for name, src in rows:
         cells = "".join(
-            f"{_fmt(src[fig]['mean'], d):>7} {_fmt(src[fig]['max'], d):>7}   "
+            f"{_fmt(src[fig]['mean'], d):>8} {_fmt(src[fig]['max'], d):>8} "
             for fig, _, d in TABLE_FIGURES
         )
         lines.append(f"  {name:<6}{cells}".rstrip())
@@ -643,8 +656,9 @@ def format_report(report: CompareReport) -> str:
     s = report.settings
     summary = report.summary()
     out = [
-        f"shieldcare compare: {len(report.patients)} patients ({report.patients_source}) x "
-        f"{len(report.strategies)} strategies; target {s.target_n:g} N, hold {s.hold_s:g} s, "
+        f"shieldcare compare: {plural(len(report.patients), 'patient')} "
+        f"({report.patients_source}) x {plural(len(report.strategies), 'strategy')}; "
+        f"target {s.target_n:g} N, hold {s.hold_s:g} s, "
         f"seed {s.seed}, sensor noise {s.noise_rms_n:g} N rms, tissue x{s.tissue_scale:g}, "
         f"breathing x{s.breathing_scale:g}",
         "per joint: mean and max over the patients; 'all' pools every joint of every run",

@@ -71,7 +71,8 @@ def plot_tracking(traces: Sequence[Trace], path: Path, title: str = "") -> Path:
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper right", fontsize=8, ncol=len(labels))
     fig.suptitle(title, x=0.02, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    # fixed margins: tight_layout costs ~1 s a figure on these 12 panels
+    fig.subplots_adjust(left=0.04, right=0.99, bottom=0.06, top=0.90, wspace=0.22, hspace=0.5)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -104,10 +105,14 @@ def plot_bars(
     styles = {"simulation": ":", "experiment": "-."}
     for ax, (key, ylabel, panel_title) in zip(axes, _BAR_PANELS, strict=True):
         bar_max = 0.0
+        notes: list[str] = []
         for i, s in enumerate(strategies):
             vals = [math.nan if v is None else float(v) for v in table[s].get(key, [None] * 4)]
             ax.bar(x + i * width, vals, width, color=_COLOURS.get(s), label=label(s))
             bar_max = max([bar_max] + [v for v in vals if math.isfinite(v)])
+            missing = [str(j) for j, v in enumerate(vals, start=1) if not math.isfinite(v)]
+            if missing:
+                notes.append(f"no value: {label(s)} joint {','.join(missing)}")
         # a paper line far above our bars would flatten them: note it in text instead
         scale_max = bar_max if bar_max > 0 else 1.0
         off_scale: list[str] = []
@@ -123,10 +128,9 @@ def plot_bars(
                     off_scale.append(f"{label(s)} {source[:3]}. {ref:g}")
         ax.set_ylim(0, 1.15 * bar_max if bar_max > 0 else 1.0)
         if off_scale:
-            ax.text(
-                0.02, 0.97, "paper, off scale: " + ", ".join(off_scale), transform=ax.transAxes,
-                fontsize=7, va="top",
-            )
+            notes.append("paper, off scale: " + ", ".join(off_scale))
+        if notes:
+            ax.text(0.02, 0.97, "\n".join(notes), transform=ax.transAxes, fontsize=7, va="top")
         ax.set_xticks(x + width * (len(strategies) - 1) / 2, [f"joint {j}" for j in range(1, 5)])
         ax.set_ylabel(ylabel)
         ax.set_title(panel_title, fontsize=10)
@@ -136,7 +140,7 @@ def plot_bars(
         "experiment)",
         fontsize=10,
     )
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.1, top=0.86, wspace=0.2)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -14,11 +14,12 @@ from backend.control.fuzzy_fast import FastFuzzy
 from backend.control.fuzzy_rules import FuzzySpec
 from backend.control.metrics import JointMetrics, hold_metrics, joint_metrics
 from backend.control.params import ControlParams, Strategy
+from backend.control.safety import CycleInput, SafetyLimits, SafetySupervisor
 from backend.control.sequencer import DT_S, FitSequencer, JointPhase, Phase
 from device.frames import JOINT_SENSORS, N_JOINTS, CommandFrame
+from device.geometry import JOINT_RANGE_DEG
 from device.sim.patients import VirtualPatient, total_bending_deg
 from device.sim.plant import PlantConfig, ShieldPlant
-from device.geometry import JOINT_RANGE_DEG
 
 
 def expected_contact_deg(bmi: float) -> tuple[float, ...]:
@@ -46,6 +47,11 @@ class FitRun:
     t_fitted_s: float | None = None
     trims: int = 0
     max_sensor_n: float = 0.0
+    trips: list[dict[str, object]] = field(default_factory=list)  #: safety trips, in order
+    joint_start_s: list[float | None] = field(default_factory=list)
+    joint_locked_s: list[float | None] = field(default_factory=list)
+    joint_phase: list[str] = field(default_factory=list)  #: each joint's final phase
+    events: list[tuple[float, str, int | None, str]] = field(default_factory=list)
 
     def joint_true_force(self, joint: int) -> np.ndarray:
         """True feedback force of joint 1…4 (min of its sensor pair)."""
@@ -68,11 +74,13 @@ def run_fit(
     plant_config: PlantConfig | None = None,
     hold_s: float = 10.0,
     max_fit_s: float = 20.0,
+    limits: SafetyLimits | None = None,
 ) -> FitRun:
     """Fit all four joints (shield already raised), hold ``hold_s`` seconds, return the record."""
     cfg = plant_config or PlantConfig(start_raised=True)
     plant = ShieldPlant(patient, cfg)
-    fuzzy = shared_fuzzy(params.impedance.fuzzy_spec()) if params.strategy is Strategy.FAVIC else None
+    favic = params.strategy is Strategy.FAVIC
+    fuzzy = shared_fuzzy(params.impedance.fuzzy_spec()) if favic else None
     seq = FitSequencer(params, expected_contact_deg(patient.bmi), fuzzy)
     n_max = int((max_fit_s + hold_s) / DT_S) + 1
     t = np.zeros(n_max)
@@ -81,12 +89,24 @@ def run_fit(
     ang = np.zeros((n_max, 4))
     cmd = np.zeros((n_max, 4))
     act = np.zeros(n_max, dtype=np.int8)
+    supervisor = SafetySupervisor(limits or SafetyLimits())
+    trips: list[dict[str, object]] = []
     frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
     seq.start_fit(plant.t_s)
     n = 0
     hold_end: float | None = None
     for n in range(n_max):
         now = plant.t_s
+        moving = seq.active if seq.phase in (Phase.FITTING, Phase.HOLDING) else None
+        new = supervisor.check(
+            CycleInput(frame, moving_joint=moving, fitting=seq.phase is Phase.FITTING)
+        )
+        if new:
+            # the supervisor is independent of the controller: any trip vents the shield
+            for trip in new:
+                trips.append({"t_s": now, "code": str(trip.code), "joint": trip.joint,
+                              "message": trip.message})
+            seq.vent(now, new[0].message, new[0].joint)
         a = seq.update(frame, now)
         t[n] = now
         tf[n] = plant.true_force_n
@@ -97,7 +117,9 @@ def run_fit(
         frame = plant.step(CommandFrame(a.valve_v, a.solenoid_mask, 0, False, (n + 1) & 0xFFFF))
         if seq.phase is Phase.HOLDING and hold_end is None:
             hold_end = now + hold_s
-        if seq.phase in (Phase.RETRACTING, Phase.RETRACTED, Phase.ABORTED):
+        if seq.phase in (Phase.RETRACTING, Phase.RETRACTED, Phase.ABORTED) and not trips:
+            break
+        if trips and seq.phase is Phase.RETRACTED:
             break
         if hold_end is not None and now >= hold_end:
             break
@@ -109,15 +131,18 @@ def run_fit(
         ft = tf[:, list(JOINT_SENSORS[jc.joint - 1])].min(axis=1)
         start = jc.t_start if jc.t_start is not None else float(t[-1])
         end = jc.t_locked if jc.t_locked is not None else float(t[-1])
-        joints.append(joint_metrics(t, ft, target, start, end))
+        joints.append(joint_metrics(t, ft, target, start, end, contact_end_s=float(t[-1])))
     hold: list[dict[str, float | None]] = []
     if seq.t_fitted is not None:
         for j in range(1, N_JOINTS + 1):
             ft = tf[:, list(JOINT_SENSORS[j - 1])].min(axis=1)
             hold.append(hold_metrics(t, ft, target, seq.t_fitted, float(t[-1])).as_dict())
-    outcome = "fitted" if seq.t_fitted is not None else "aborted"
     locked = all(jc.phase in (JointPhase.LOCKED, JointPhase.TRIM) for jc in seq.joints)
-    if not locked and outcome == "fitted":
+    if trips:
+        outcome = "fault"
+    elif seq.t_fitted is not None and locked:
+        outcome = "fitted"
+    else:
         outcome = "aborted"
     return FitRun(
         strategy=params.strategy.value,
@@ -135,4 +160,9 @@ def run_fit(
         t_fitted_s=seq.t_fitted,
         trims=seq.trims,
         max_sensor_n=float(tf.max()) if len(tf) else 0.0,
+        trips=trips,
+        joint_start_s=[jc.t_start for jc in seq.joints],
+        joint_locked_s=[jc.t_locked for jc in seq.joints],
+        joint_phase=[jc.phase.value for jc in seq.joints],
+        events=[(e.t_s, e.kind, e.joint, e.message) for e in seq.events],
     )

@@ -8,6 +8,10 @@ strategy on every patient, all in one worker pool.
 
 Issue 2's bounds, reported per point: FAVIC's overshoot below 5 % on tissue ×0.3 … ×2 and below
 30 % beyond (×3), and no sensor ever above 8 N whatever the strategy.
+
+Runtime (2 cores, 2 workers, 10 s hold): the default axes grid is 10 points × 10 patients = 100
+FAVIC fits, ~19 s of CPU (~10 s wall on an idle machine); ``--grid full`` is 30 points, 300
+fits, ~49 s of CPU. Each strategy added multiplies that.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from backend.experiments.compare import (
     FitResult,
     FitTask,
     RunSettings,
+    plural,
     run_tasks,
     summarise_records,
 )
@@ -192,8 +197,12 @@ def sweep(
             recs = [r.record for r in results if where[r.index] == (ip, s)]
             rows.append(point_row(pt, s, recs))
     errors = [
-        {**dataclasses.asdict(points[where[r.index][0]]), "strategy": r.record["strategy"],
-         "patient": r.record["patient"], "error": r.record["abort_reason"]}
+        {
+            **dataclasses.asdict(points[where[r.index][0]]),
+            "strategy": r.record["strategy"],
+            "patient": r.record["patient"],
+            "error": r.record["abort_reason"],
+        }
         for r in results
         if r.record["outcome"] == "error"
     ]
@@ -218,8 +227,9 @@ def format_sweep(report: SweepReport) -> str:
     """The text table of a sweep, then the points outside issue 2's bounds."""
     s = report.settings
     out = [
-        f"shieldcare sweep: {len(report.patients)} patients ({report.patients_source}) x "
-        f"{len(report.strategies)} strategies x {len(report.points)} points; target "
+        f"shieldcare sweep: {plural(len(report.patients), 'patient')} "
+        f"({report.patients_source}) x {plural(len(report.strategies), 'strategy')} x "
+        f"{plural(len(report.points), 'point')}; target "
         f"{s.target_n:g} N, hold {s.hold_s:g} s, seed {s.seed}",
         "overshoot, rmse: over every joint of every patient; force: max true sensor force",
         "",

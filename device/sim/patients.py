@@ -78,7 +78,7 @@ def derive_patient(
     # Heavier bodies carry more soft tissue at the hips: softer contact, spread ×0.8…×1.25.
     base = (23.0 / bmi) ** 1.5
     stiff = [round(base * rng.uniform(0.8, 1.25), 3) for _ in JOINT_RANGE_DEG]
-    asym = [round(rng.uniform(0.01, 0.08), 3) for _ in range(3)]
+    asym = [round(rng.uniform(0.01, 0.05), 3) for _ in range(3)]
     return VirtualPatient(
         id=pid,
         label=label,
@@ -214,10 +214,16 @@ def load_patients(path: str | Path) -> list[VirtualPatient]:
     if isinstance(data, dict) and set(data) == {"patients"}:
         data = data["patients"]
     if not isinstance(data, list) or not data:
-        raise PatientFileError(f'{p}: expected a non-empty list of patients or {{"patients": [...]}}')
+        raise PatientFileError(
+            f'{p}: expected a non-empty list of patients or {{"patients": [...]}}'
+        )
     out: list[VirtualPatient] = []
     seen: set[str] = set()
     for i, item in enumerate(data):
+        # name the patient by position, and by id when it has one
+        who = f"patient #{i + 1}"
+        if isinstance(item, dict) and isinstance(item.get("id"), str):
+            who += f" ({item['id']!r})"
         try:
             spec = PatientSpec.model_validate(item)
         except ValidationError as exc:
@@ -225,9 +231,9 @@ def load_patients(path: str | Path) -> list[VirtualPatient]:
                 f"{'.'.join(str(x) for x in e['loc']) or 'patient'}: {e['msg']}"
                 for e in exc.errors()
             )
-            raise PatientFileError(f"{p}: patient #{i + 1}: {errs}") from exc
+            raise PatientFileError(f"{p}: {who}: {errs}") from exc
         if spec.id in seen:
-            raise PatientFileError(f"{p}: patient #{i + 1}: duplicate id {spec.id!r}")
+            raise PatientFileError(f"{p}: {who}: duplicate id {spec.id!r}")
         seen.add(spec.id)
         out.append(spec.build())
     return out

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from device.sim.sensors import SensorBank, SensorModel
 from device.sim.tissue import Tissue
 
 DT_S = 0.005
+_KeelSensors = tuple[tuple[int, Tissue, float], ...]
 LIFT_TIME_S = 3.0  #: the shield's lift from stowed to raised (a timed, interlocked motion)
 
 # Constants of the inlined hot path in ShieldPlant.step (computed as device.geometry does).
@@ -62,7 +63,7 @@ class PlantConfig:
     dt_s: float = DT_S
     substeps: int = 1
     seed: int = 0
-    sensors: SensorModel = SensorModel()
+    sensors: SensorModel = field(default_factory=SensorModel)
     supply_kpa: float = SUPPLY_NOMINAL_KPA
     tissue_scale: float = 1.0  #: multiplies every patient's tissue stiffness (robustness sweeps)
     breathing_scale: float = 1.0
@@ -109,11 +110,14 @@ class ShieldPlant:
                 self._contact_rad.append((j, math.radians(patient.contact_deg[j] + asym)))
         self._spool_a = math.exp(-cfg.dt_s / VALVE_TAU_S)
         self._substeps = max(cfg.substeps, 1)
-        self._contact_list = [c for _, c in self._contact_rad]
-        #: per joint, the slice [first, last) of its sensors
-        self._sensor_span: list[tuple[int, int]] = []
-        for sensors in JOINT_SENSORS:
-            self._sensor_span.append((sensors[0], sensors[-1] + 1))
+        # Per keel, what the hot loop of step() needs, bundled once: joint index, cylinder,
+        # lever (mm), range (deg), breathing phase and its sensors as (index, tissue, contact
+        # angle in rad). Iterating these tuples is much cheaper than indexing parallel lists.
+        self._keels: list[tuple[int, Cylinder, float, float, float, _KeelSensors]] = []
+        for j, sensors in enumerate(JOINT_SENSORS):
+            keel_sensors = tuple((i, self.tissues[i], self._contact_rad[i][1]) for i in sensors)
+            self._keels.append((j, self.cylinders[j], LEVER_MM[j], JOINT_RANGE_DEG[j],
+                                self._phase[j], keel_sensors))
         #: each joint's angle (deg) at the end of the last step, for the frame
         self._angle_deg = [stroke_to_angle_deg(j + 1, c.stroke_mm)
                            for j, c in enumerate(self.cylinders)]
@@ -166,23 +170,16 @@ class ShieldPlant:
         p = self.patient
         breath_amp = self.config.breathing_scale * p.breathing_mm
         w = 2.0 * math.pi * p.breathing_hz
-        tissues = self.tissues
-        contact = self._contact_list
         true_f = self.true_force_n
-        cylinders = self.cylinders
-        phase = self._phase
         shift = self.shift_mm
         angles = self._angle_deg
+        sin = math.sin
         for _ in range(self._substeps):
             self.t_s += h
             t = self.t_s
-            for j in range(N_JOINTS):
-                cyl = cylinders[j]
-                lever = LEVER_MM[j]
-                rng_deg = JOINT_RANGE_DEG[j]
-                first, last = self._sensor_span[j]
+            for j, cyl, lever, rng_deg, phase, keel_sensors in self._keels:
                 # body surface motion at this keel (mm): breathing plus any shift
-                surf = breath_amp * math.sin(w * t + phase[j]) + shift[j]
+                surf = breath_amp * sin(w * t + phase) + shift[j]
                 # stroke → angle, as geometry.stroke_to_angle_deg (u clipped to 0…1)
                 s0 = cyl.stroke_mm
                 u = s0 / STROKE_MM
@@ -193,14 +190,14 @@ class ShieldPlant:
                 load = 0.0
                 k_load = 0.0
                 lever_j = 0.0  # lever · dθ/ds, computed on first contact
-                for si in range(first, last):
-                    d = lever * (theta - contact[si]) + surf
+                for _i, tis, contact in keel_sensors:
+                    d = lever * (theta - contact) + surf
                     if d > 0.0:
                         if lever_j == 0.0:  # geometry.dangle_dstroke_rad_per_mm, inlined
                             lever_j = lever * (rng_deg * (_LIN + _QUAD2 * u) / STROKE_MM * _DEG2RAD)
-                        tis = tissues[si]
-                        load += tis.force_at(d) * lever_j
-                        k_load += tis.tangent_n_per_mm(d) * lever_j * lever_j
+                        f, k = tis.preview(d)  # force_at(d), tangent_n_per_mm(d)
+                        load += f * lever_j
+                        k_load += k * lever_j * lever_j
                 open_ = open_flags[j]
                 if open_ or load > 0.0 or cyl.velocity_mm_s != 0.0 or cyl.force_p_n != 0.0:
                     cyl.step(h, v_flow if open_ else 0.0, load, k_load, supply, open_)
@@ -210,10 +207,10 @@ class ShieldPlant:
                         angle = rng_deg * (_LIN * u + _QUAD * u * u)
                         theta = angle * _DEG2RAD
                 angles[j] = angle
-                for si in range(first, last):
-                    tis = tissues[si]
-                    d = lever * (theta - contact[si]) + surf
-                    true_f[si] = tis.step(d) if (d > 0.0 or tis.f_el > 0.0 or tis.force_n) else 0.0
+                for i, tis, contact in keel_sensors:
+                    d = lever * (theta - contact) + surf
+                    # a tissue at rest out of contact stays at zero: skip its update
+                    true_f[i] = tis.step(d) if (d > 0.0 or tis.f_el > 0.0 or tis.force_n) else 0.0
         self._step_lift(cmd.lift if not self.estop else 0)
         self.last_seq = cmd.seq
         raw, force = self.sensors.read(true_f)
@@ -232,7 +229,7 @@ class ShieldPlant:
         return SensorFrame(
             raw,
             force,
-            tuple([c.stroke_mm for c in cylinders]),
+            tuple([c.stroke_mm for c in self.cylinders]),
             tuple(angles),
             supply,
             round(self.t_s * 1e6),
@@ -244,7 +241,8 @@ class ShieldPlant:
     def _step_lift(self, lift: int) -> None:
         self.lift_cmd = lift
         if lift:
-            self.lift_pos = min(max(self.lift_pos + lift * self.config.dt_s / LIFT_TIME_S, 0.0), 1.0)
+            pos = self.lift_pos + lift * self.config.dt_s / LIFT_TIME_S
+            self.lift_pos = min(max(pos, 0.0), 1.0)
 
     def joint_true_force_n(self, joint: int) -> float:
         """True contact force (N) fed back for joint 1…4: the minimum of its sensor pair."""

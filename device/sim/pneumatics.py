@@ -18,14 +18,14 @@ import math
 
 VALVE_DEADBAND_V = 0.02
 VALVE_TAU_S = 0.0016
-V_FLOW_MAX_MM_S = 60.0  #: free-piston speed at full valve opening and 120 kPa supply
+V_FLOW_MAX_MM_S = 80.0  #: free-piston speed at full valve opening and 120 kPa supply
 SUPPLY_NOMINAL_KPA = 120.0
 PISTON_AREA_MM2 = 113.0  #: 12 mm bore
 K_AIR_N_PER_MM = 6.0  #: trapped-air stiffness γ·p·A²/V at mid stroke, both chambers
 VISCOUS_N_S_PER_MM = 0.3  #: seal friction: free-space lag c / K_AIR = 50 ms
 COULOMB_N = 0.05
 STATIC_N = 0.08
-LEAK_TAU_S = 120.0  #: a locked cylinder's pressure force decays this slowly (seal leak)
+LEAK_TAU_S = 600.0  #: a locked cylinder's pressure force decays this slowly (seal leak)
 
 
 def valve_opening(valve_v: float) -> float:

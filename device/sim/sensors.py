@@ -8,13 +8,14 @@ a board whose conversion failed), ``out_of_range`` (saturated at 4095 counts).
 
 Speed: ``read`` runs once per 5 ms sample in every batch simulation, so it avoids per-sample
 function calls. The noise is drawn in blocks from a numpy Generator (one call per
-``NOISE_BLOCK`` samples instead of seven ``random.gauss`` per sample) and the calibration
-arithmetic of :class:`~device.calibration.SensorCalibration` is inlined (same formulas, checked
-against it in tests/device/test_sensors.py).
+``NOISE_BLOCK`` samples instead of seven ``random.gauss`` per sample); gain error, bias and the
+calibration are folded into one affine map per sensor, and the count → force conversion is a
+table built from :meth:`~device.calibration.SensorCalibration.to_force`.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import random
 from dataclasses import dataclass
@@ -24,8 +25,6 @@ import numpy as np
 from device.calibration import (
     ADC_MAX,
     DEFAULT_CALIBRATION,
-    RAW_MAX_VALID,
-    RAW_MIN_VALID,
     SensorCalibration,
 )
 from device.frames import N_SENSORS
@@ -34,6 +33,12 @@ SENSOR_FAULTS = ("dropout", "stuck", "nan", "out_of_range")
 #: samples of noise drawn per numpy call (×7 sensors); changing it does not change the stream
 NOISE_BLOCK = 1024
 _NO_NOISE = (0.0,) * N_SENSORS
+
+
+@functools.lru_cache(maxsize=64)
+def _force_of_count(cal: SensorCalibration) -> tuple[float, ...]:
+    """``cal.to_force(n)`` for every count n = 0…4095 (shared: building it takes ~2 ms)."""
+    return tuple(cal.to_force(n) for n in range(ADC_MAX + 1))
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,18 +73,14 @@ class SensorBank:
         self._bias = [rng.uniform(-model.bias_max_n, model.bias_max_n) for _ in range(N_SENSORS)]
         self._gain = [1.0 + rng.uniform(-model.gain_err_max, model.gain_err_max)
                       for _ in range(N_SENSORS)]
-        # Per sensor, gain error, bias and calibration folded into one affine map true force →
-        # counts (counts = a·f + c + noise·gain), and the calibrated force of every count in a
-        # table (NaN outside the valid range): what SensorCalibration.to_counts / to_force
-        # compute, without the calls (checked against them in tests/device/test_sensors.py).
+        # Per sensor, gain error, bias and calibration folded into one affine map of the true
+        # force: counts = round(a·f + c + cal.gain·noise), clipped to 0…4095 — what
+        # cal.to_counts(f·(1 + gain error) + bias + noise) gives, up to rounding of the last
+        # bit; and the calibrated force of every count as a table of cal.to_force.
         self._a = [c.gain * g for c, g in zip(self.calibration, self._gain, strict=True)]
         self._c = [c.gain * b + c.offset
                    for c, b in zip(self.calibration, self._bias, strict=True)]
-        self._force_of_count = [
-            [(n - c.offset) / c.gain if RAW_MIN_VALID <= n < RAW_MAX_VALID else math.nan
-             for n in range(ADC_MAX + 1)]
-            for c in self.calibration
-        ]
+        self._force_of_count = [_force_of_count(c) for c in self.calibration]
         # latency: a ring of the last ``latency_samples`` true-force vectors, oldest at _hist_i
         self._hist: list[list[float]] = [[0.0] * N_SENSORS
                                          for _ in range(max(model.latency_samples, 0))]
@@ -100,7 +101,9 @@ class SensorBank:
             self.faults.pop(sensor, None)
             return
         if fault not in SENSOR_FAULTS:
-            raise ValueError(f"unknown sensor fault {fault!r}; choose from {', '.join(SENSOR_FAULTS)}")
+            raise ValueError(
+                f"unknown sensor fault {fault!r}; choose from {', '.join(SENSOR_FAULTS)}"
+            )
         self.faults[sensor] = fault
 
     def _noise_row(self, noise_rms_n: float) -> list[float]:
@@ -129,9 +132,10 @@ class SensorBank:
         noise_row = self._noise_row(noise) if noise else _NO_NOISE
         raws: list[int] = []
         forces: list[float] = []
-        for f, a, c, e, table in zip(f_in, self._a, self._c, noise_row, self._force_of_count):
+        per_sensor = zip(f_in, self._a, self._c, noise_row, self._force_of_count, strict=True)
+        for f, a, c, e, table in per_sensor:
             raw = round(a * f + c + e)
-            raw = 0 if raw < 0 else (ADC_MAX if raw > ADC_MAX else raw)
+            raw = 0 if raw < 0 else (ADC_MAX if raw > ADC_MAX else raw)  # the ADC saturates
             raws.append(raw)
             forces.append(table[raw])
         if self.faults:

@@ -15,7 +15,7 @@ import math
 K1_N_PER_MM = 1.5
 K2_N_PER_MM2 = 4.0
 RELAX_TAU_S = (0.05, 1.0, 9.0)
-RELAX_G = (0.10, 0.06, 0.06)  #: g∞ = 0.78: a held indentation loses 22 % of its force over ~30 s
+RELAX_G = (0.08, 0.02, 0.03)  #: g∞ = 0.87: a held indentation loses 13 % of its force over ~30 s
 
 
 class Tissue:
@@ -37,7 +37,8 @@ class Tissue:
         self._ginf = 1.0 - sum(RELAX_G)
         a = [math.exp(-dt_s / tau) for tau in RELAX_TAU_S]
         # weight of the step's elastic-force change in each term (exact for a linear ramp)
-        b = [g * (1.0 - ai) * tau / dt_s for g, ai, tau in zip(RELAX_G, a, RELAX_TAU_S, strict=True)]
+        b = [g * (1.0 - ai) * tau / dt_s
+             for g, ai, tau in zip(RELAX_G, a, RELAX_TAU_S, strict=True)]
         self._a1, self._a2, self._a3 = a
         self._b1, self._b2, self._b3 = b
         self._h1 = self._h2 = self._h3 = 0.0
@@ -85,3 +86,15 @@ class Tissue:
             + self._h3 * self._a3 + self._b3 * df
         )
         return f if f > 0.0 else 0.0
+
+    def preview(self, d_mm: float) -> tuple[float, float]:
+        """``(force_at(d), tangent_n_per_mm(d))`` in one call, for d > 0 (the plant's load)."""
+        scale = self.scale
+        df = scale * (K1_N_PER_MM * d_mm + K2_N_PER_MM2 * d_mm * d_mm) - self.f_el
+        f = (
+            self._ginf * (self.f_el + df)
+            + self._h1 * self._a1 + self._b1 * df
+            + self._h2 * self._a2 + self._b2 * df
+            + self._h3 * self._a3 + self._b3 * df
+        )
+        return (f if f > 0.0 else 0.0), scale * (K1_N_PER_MM + 2.0 * K2_N_PER_MM2 * d_mm)

@@ -16,10 +16,7 @@ from backend.control.fuzzy_rules import (
     DELTA_K_TABLE,
     GRADE_INDEX,
     GRADES,
-    PRINCIPLE_EXCEPTIONS,
     FuzzySpec,
-    delta_b_index,
-    delta_k_index,
     rules,
     rules_markdown,
 )
@@ -53,69 +50,41 @@ def test_grades_and_indices() -> None:
     assert [GRADE_INDEX[g] for g in GRADES] == list(IDX)
 
 
-def test_tables_equal_formula() -> None:
+def test_tables_are_complete() -> None:
     assert len(DELTA_B_TABLE) == len(DELTA_K_TABLE) == 7
-    for i in IDX:
-        assert len(DELTA_B_TABLE[i + 3]) == len(DELTA_K_TABLE[i + 3]) == 7
-        for j in IDX:
-            assert _b(i, j) == delta_b_index(i, j) == max(-3, min(3, -i + 2 * j))
-            assert _k(i, j) == delta_k_index(i, j) == max(-3, min(3, -2 * i + j))
+    for row_b, row_k in zip(DELTA_B_TABLE, DELTA_K_TABLE, strict=True):
+        assert len(row_b) == len(row_k) == 7
+        assert set(row_b) <= set(GRADES) and set(row_k) <= set(GRADES)
     assert len(rules()) == 49
     assert len({(r[0], r[1]) for r in rules()}) == 49
 
 
-def test_principles_where_inputs_are_comparable() -> None:
+def test_principles_hold_in_every_same_sign_cell() -> None:
     """Both positive → larger b, smaller k; both negative → smaller b, larger k (paper §3)."""
     for i in IDX:
         for j in IDX:
-            if i * j <= 0 or (i, j) in PRINCIPLE_EXCEPTIONS:
+            if i * j <= 0:
                 continue
             sign = 1 if i > 0 else -1
             assert sign * _b(i, j) > 0, (i, j)
             assert sign * _k(i, j) < 0, (i, j)
 
 
-def test_literal_principle_exceptions_are_pinned() -> None:
-    """The cells where the literal principle fails are exactly the documented ones."""
-    failing = {
-        (i, j)
-        for i in IDX
-        for j in IDX
-        if i * j > 0
-        and not (
-            (i > 0 and _b(i, j) > 0 and _k(i, j) < 0) or (i < 0 and _b(i, j) < 0 and _k(i, j) > 0)
-        )
-    }
-    assert failing == PRINCIPLE_EXCEPTIONS
-    for i, j in PRINCIPLE_EXCEPTIONS:  # one input dominates the other by a factor ≥ 2
-        assert max(abs(i), abs(j)) >= 2 * min(abs(i), abs(j))
+def test_rising_toward_the_target_brakes() -> None:
+    """Force below target and rising (the open quadrant): larger damping and stiffness."""
+    for i in (-3, -2, -1):
+        for j in (1, 2, 3):
+            assert _b(i, j) > 0 and _k(i, j) > 0, (i, j)
 
 
-def test_principles_hold_in_every_same_sign_cell_relatively() -> None:
-    """In the whole same-sign quadrants the correction leans the principle's way: ΔB − ΔK has
-    the sign of the inputs, and the diagonal and quadrant means satisfy it outright."""
-    for i in IDX:
-        for j in IDX:
-            if i * j > 0:
-                assert (_b(i, j) - _k(i, j)) * i > 0, (i, j)
-    for i in (1, 2, 3):
-        assert _b(i, i) > 0 > _k(i, i)
-        assert _b(-i, -i) < 0 < _k(-i, -i)
-    pos = [(i, j) for i in (1, 2, 3) for j in (1, 2, 3)]
-    assert sum(_b(i, j) for i, j in pos) > 0 > sum(_k(i, j) for i, j in pos)
-
-
-def test_table_is_odd() -> None:
-    for i in IDX:
-        for j in IDX:
-            assert _b(-i, -j) == -_b(i, j)
-            assert _k(-i, -j) == -_k(i, j)
+def test_near_the_target_the_impedance_is_left_alone() -> None:
+    assert _b(0, 0) == 0 and _k(0, 0) == 0
 
 
 def test_rules_markdown() -> None:
     md = rules_markdown()
     assert md.count("| **") == 14
-    assert "| **PB** | NB | NB | NB | NB | NS | PS | PB |" in md  # ΔB row δ_f = PB
+    assert "| **PB** | " + " | ".join(DELTA_B_TABLE[6]) + " |" in md  # ΔB row δ_f = PB
     assert "[−6, +6]" in md and "[−60, +60]" in md and "[−30, +30]" in md and "[−50, +50]" in md
 
 
@@ -241,12 +210,10 @@ def test_repeatable_and_never_stale(fast: FastFuzzy) -> None:
     assert FastFuzzy(grid=31).evaluate(*b) == pytest.approx(rb, abs=0.5)
 
 
-def test_origin_is_neutral_and_sign_symmetric(fast: FastFuzzy) -> None:
-    assert fast.evaluate(0.0, 0.0) == pytest.approx((0.0, 0.0), abs=1e-9)
-    rng = np.random.default_rng(3)
-    for x, y in zip(rng.uniform(-8, 8, 200), rng.uniform(-80, 80, 200), strict=True):
-        p, n = fast.evaluate(float(x), float(y)), fast.evaluate(float(-x), float(-y))
-        assert p == pytest.approx((-n[0], -n[1]), abs=1e-9)
+def test_origin_stays_near_the_base_impedance(fast: FastFuzzy) -> None:
+    # cell (Z, Z) is (Z, Z); the Gaussian neighbours pull the centroid a little
+    db, dk = fast.evaluate(0.0, 0.0)
+    assert abs(db) < SPEC.b_limit / 3 and abs(dk) < SPEC.k_limit / 3
 
 
 _FAST_SINGLETON: list[FastFuzzy] = []
@@ -272,7 +239,7 @@ def test_output_always_finite_and_bounded(df: float, dfc: float) -> None:
 def test_mamdani_exact_broadcasts() -> None:
     db, dk = mamdani_exact(np.zeros((2, 3)), 10.0)
     assert db.shape == dk.shape == (2, 3)
-    assert np.all(db > 0)  # δ_fc > 0 at δ_f = 0 → ΔB positive (row Z: sat(2j))
+    assert np.all(db > 0)  # δ_fc > 0 at δ_f = 0 → ΔB positive (row Z: PS, PM, PB)
 
 
 def test_custom_spec_and_small_grid() -> None:

@@ -1,0 +1,187 @@
+"""Benchmark one simulated fit: 4-joint FAVIC fit plus a 10 s hold, controller and plant together.
+
+Run: ``.venv/bin/python bench/simulate.py [--patient ID] [--repeats N] [--hold-s S] [--profile]``.
+Times ``backend.experiments.run.run_fit`` (sequencer, FAVIC, software plant and the per-sample
+recording) on one Table-2 patient, N times; reports the median wall time, the simulated time
+and ``x_realtime`` = simulated ÷ wall (target ≥ 200). Then replays the run's own commands into
+a fresh plant to time ``ShieldPlant.step`` alone (``plant_step_us``). With ``--profile``, or when
+the target is missed, one run is profiled and its time split into plant, controller and
+recording. Prints readable lines, then one JSON object as the last line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import datetime
+import json
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+_REPO_ROOT = Path(__file__).resolve().parents[1]
+if str(_REPO_ROOT) not in sys.path:  # run as a script: make `backend` importable
+    sys.path.insert(0, str(_REPO_ROOT))
+
+import backend.experiments.run as run_mod  # noqa: E402
+from backend.control.params import ControlParams  # noqa: E402
+from device.frames import CommandFrame, SensorFrame  # noqa: E402
+from device.sim.patients import get_patient  # noqa: E402
+from device.sim.plant import DT_S, PlantConfig, ShieldPlant  # noqa: E402
+
+TARGET_X_REALTIME = 200.0
+
+
+class _RecordingPlant(ShieldPlant):
+    """A ShieldPlant that keeps every command it is given (to replay them into a bare plant)."""
+
+    commands: list[CommandFrame]
+
+    def step(self, cmd: CommandFrame) -> SensorFrame:
+        self.commands.append(cmd)
+        return super().step(cmd)
+
+
+def record_commands(patient_id: str, hold_s: float) -> tuple[list[CommandFrame], PlantConfig]:
+    """The commands of one run_fit, and the plant config it used."""
+    commands: list[CommandFrame] = []
+    made: list[ShieldPlant] = []
+
+    class Recorder(_RecordingPlant):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self.commands = commands
+            made.append(self)
+
+    original = run_mod.ShieldPlant
+    run_mod.ShieldPlant = Recorder  # type: ignore[misc]
+    try:
+        run_mod.run_fit(get_patient(patient_id), ControlParams(), hold_s=hold_s)
+    finally:
+        run_mod.ShieldPlant = original  # type: ignore[misc]
+    return commands, made[0].config
+
+
+def plant_step_us(patient_id: str, commands: list[CommandFrame], config: PlantConfig,
+                  repeats: int) -> float:
+    """Median cost (µs) of ShieldPlant.step over the recorded commands, fresh plant each time."""
+    per_step: list[float] = []
+    for _ in range(repeats):
+        plant = ShieldPlant(get_patient(patient_id), config)
+        step = plant.step
+        t = time.perf_counter()
+        for c in commands:
+            step(c)
+        per_step.append((time.perf_counter() - t) / len(commands) * 1e6)
+    return statistics.median(per_step)
+
+
+def _area(filename: str) -> str:
+    f = filename.replace("\\", "/")
+    if "/device/sim/" in f or f.endswith("/device/frames.py") or "/device/geometry" in f:
+        return "plant"
+    if "/backend/control/" in f:
+        return "controller"
+    if f.endswith("/backend/experiments/run.py"):
+        return "recording"
+    if "/numpy/" in f:
+        return "numpy"
+    return "other"
+
+
+def profile_split(patient_id: str, hold_s: float) -> dict[str, float]:
+    """Share of one profiled run_fit's time per area; built-ins are charged to their callers."""
+    prof = cProfile.Profile()
+    prof.enable()
+    run_mod.run_fit(get_patient(patient_id), ControlParams(), hold_s=hold_s)
+    prof.disable()
+    stats = pstats.Stats(prof).stats  # type: ignore[attr-defined]
+    totals: dict[str, float] = {}
+    for (filename, _line, _name), (_cc, _nc, tt, _ct, callers) in stats.items():
+        if filename == "~" and callers:  # a built-in: split its time among its callers
+            for (cfile, _cl, _cn), (_c1, _c2, ctt, _c4) in callers.items():
+                totals[_area(cfile)] = totals.get(_area(cfile), 0.0) + ctt
+        else:
+            totals[_area(filename)] = totals.get(_area(filename), 0.0) + tt
+    whole = sum(totals.values()) or 1.0
+    return {k: v / whole for k, v in sorted(totals.items(), key=lambda kv: -kv[1])}
+
+
+def run(patient_id: str = "person1", repeats: int = 7, hold_s: float = 10.0,
+        profile: bool = False) -> dict[str, Any]:
+    """Time the fits and the bare plant; return the figures."""
+    patient = get_patient(patient_id)
+    params = ControlParams()
+    t = time.perf_counter()
+    first = run_mod.run_fit(patient, params, hold_s=hold_s)  # warm-up: builds the fuzzy table
+    warmup_s = time.perf_counter() - t
+    walls: list[float] = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        r = run_mod.run_fit(patient, params, hold_s=hold_s)
+        walls.append(time.perf_counter() - t)
+    steps = len(r.t_s)
+    sim_s = steps * DT_S
+    median_wall = statistics.median(walls)
+    commands, config = record_commands(patient_id, hold_s)
+    plant_us = plant_step_us(patient_id, commands, config, repeats)
+    total_us = median_wall / steps * 1e6
+    x_rt = sim_s / median_wall
+    out: dict[str, Any] = {
+        "patient": patient_id,
+        "strategy": params.strategy.value,
+        "outcome": r.outcome,
+        "t_fitted_s": r.t_fitted_s,
+        "hold_s": hold_s,
+        "repeats": repeats,
+        "steps": steps,
+        "sim_s": sim_s,
+        "median_wall_s": median_wall,
+        "min_wall_s": min(walls),
+        "warmup_wall_s": warmup_s,
+        "x_realtime": x_rt,
+        "plant_step_us": plant_us,
+        "total_step_us": total_us,
+        "non_plant_step_us": total_us - plant_us,
+        "target_x_realtime": TARGET_X_REALTIME,
+        "targets_met": x_rt >= TARGET_X_REALTIME,
+        "deterministic": first.t_s.shape == r.t_s.shape and bool((first.true_force_n == r.true_force_n).all()),
+        "date": datetime.date.today().isoformat(),
+        "machine": f"{os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}",
+    }
+    if profile or x_rt < TARGET_X_REALTIME:
+        out["profile_share"] = profile_split(patient_id, hold_s)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments, run, print the report; exit status 1 if the target is missed."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--patient", default="person1", help="Table-2 patient id (person1…person10)")
+    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--hold-s", type=float, default=10.0)
+    p.add_argument("--profile", action="store_true", help="split one run's time by area")
+    a = p.parse_args(argv)
+    r = run(a.patient, a.repeats, a.hold_s, a.profile)
+    print(f"FAVIC fit + {r['hold_s']:g} s hold on {r['patient']}: {r['outcome']}"
+          + (f" (fitted at {r['t_fitted_s']:.2f} s)" if r["t_fitted_s"] is not None else ""))
+    print(f"  {r['steps']} steps = {r['sim_s']:.2f} s simulated; wall median {r['median_wall_s']:.3f} s"
+          f" (min {r['min_wall_s']:.3f} s) over {r['repeats']} runs; warm-up {r['warmup_wall_s']:.2f} s")
+    print(f"  x_realtime {r['x_realtime']:.0f} (target ≥ {TARGET_X_REALTIME:.0f})")
+    print(f"  per step: {r['total_step_us']:.1f} µs in all, ShieldPlant.step {r['plant_step_us']:.1f} µs,"
+          f" controller + recording {r['non_plant_step_us']:.1f} µs")
+    if "profile_share" in r:
+        split = ", ".join(f"{k} {v:.0%}" for k, v in r["profile_share"].items())
+        print(f"  profiled run (cProfile inflates calls): {split}")
+    print("target met" if r["targets_met"] else "TARGET MISSED")
+    print(json.dumps(r))
+    return 0 if r["targets_met"] else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

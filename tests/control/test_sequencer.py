@@ -1,0 +1,107 @@
+"""The fitting sequencer against the software plant: order, lock, no contact, hold, retract."""
+
+import dataclasses
+import math
+
+import pytest
+
+from backend.control.params import ControlParams, Strategy
+from backend.control.sequencer import FitSequencer, JointPhase, Phase
+from backend.experiments.run import expected_contact_deg
+from device.frames import CommandFrame
+from device.geometry import JOINT_RANGE_DEG
+from device.sim.patients import get_patient
+from device.sim.plant import PlantConfig, ShieldPlant
+
+
+def _drive(plant, seq, seconds, until=None):
+    frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
+    for n in range(int(seconds / 0.005)):
+        a = seq.update(frame, plant.t_s)
+        frame = plant.step(CommandFrame(a.valve_v, a.solenoid_mask, 0, False, (n + 1) & 0xFFFF))
+        if until is not None and until(seq):
+            break
+    return frame
+
+
+def _new(patient_id="person2", strategy=Strategy.FAVIC, patient=None, **plant_kw):
+    p = patient or get_patient(patient_id)
+    plant = ShieldPlant(p, PlantConfig(start_raised=True, **plant_kw))
+    seq = FitSequencer(ControlParams(strategy=strategy), expected_contact_deg(p.bmi))
+    return plant, seq
+
+
+def test_joints_fit_bottom_to_top_and_hold():
+    plant, seq = _new()
+    seq.start_fit(0.0)
+    _drive(plant, seq, 20.0, until=lambda s: s.phase is Phase.HOLDING)
+    assert seq.phase is Phase.HOLDING
+    fitted = [e.joint for e in seq.events if e.kind == "joint_fitted"]
+    assert fitted == [1, 2, 3, 4]
+    assert all(jc.phase is JointPhase.LOCKED for jc in seq.joints)
+    for j in range(1, 5):
+        assert plant.joint_true_force_n(j) == pytest.approx(6.0, abs=0.3)
+
+
+def test_feedback_is_the_minimum_of_the_sensor_pair():
+    plant, seq = _new()
+    frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
+    frame = dataclasses.replace(frame, force_n=(1.0, 2.0, 4.0, 3.0, 5.5, 5.0, 6.0))
+    assert seq._joint_forces(frame) == [1.0, 3.0, 5.0, 6.0]
+    frame = dataclasses.replace(frame, force_n=(1.0, math.nan, 4.0, 3.0, 5.5, 5.0, 6.0))
+    assert math.isnan(seq._joint_forces(frame)[0])  # NaN is never read as a force
+
+
+def test_no_contact_aborts_and_retracts():
+    base = get_patient("person2")
+    far = dataclasses.replace(base, contact_deg=(JOINT_RANGE_DEG[0] + 5.0, 9.0, 9.0, 5.0))
+    plant, seq = _new(patient=far)
+    seq.start_fit(0.0)
+    _drive(plant, seq, 15.0, until=lambda s: s.phase is Phase.RETRACTED)
+    assert seq.abort_reason is not None and "no contact" in seq.abort_reason
+    assert "joint 1" in seq.abort_reason
+    assert seq.phase is Phase.RETRACTED
+    assert plant.cylinders[0].stroke_mm < 1.0
+
+
+def test_retract_runs_top_to_bottom_to_zero():
+    plant, seq = _new()
+    seq.start_fit(0.0)
+    _drive(plant, seq, 20.0, until=lambda s: s.phase is Phase.HOLDING)
+    seq.start_retract(plant.t_s)
+    _drive(plant, seq, 30.0, until=lambda s: s.phase is Phase.RETRACTED)
+    assert seq.phase is Phase.RETRACTED
+    order = [e.joint for e in seq.events if e.kind == "joint_retracted"]
+    assert order == [4, 3, 2, 1]
+    assert all(c.stroke_mm < 1.0 for c in plant.cylinders)
+    assert max(plant.true_force_n) == 0.0
+
+
+def test_a_leaking_joint_is_retrimmed_during_the_hold():
+    plant, seq = _new()
+    seq.start_fit(0.0)
+    _drive(plant, seq, 20.0, until=lambda s: s.phase is Phase.HOLDING)
+    plant.set_leak(2, 5.0)  # joint 2 loses its pressure in seconds
+    trims_before = seq.trims
+    _drive(plant, seq, 10.0)
+    assert seq.trims > trims_before
+    assert any(e.kind == "joint_retrimmed" and e.joint == 2 for e in seq.events)
+    assert plant.joint_true_force_n(2) == pytest.approx(6.0, abs=0.5)
+
+
+def test_invalid_feedback_centres_the_valve():
+    plant, seq = _new()
+    seq.start_fit(0.0)
+    frame = _drive(plant, seq, 0.3)
+    bad = dataclasses.replace(frame, force_n=(math.nan, *frame.force_n[1:]))
+    a = seq.update(bad, plant.t_s)
+    assert a.valve_v == 5.0
+
+
+def test_cic_settles_off_target_and_is_locked_in_the_comfort_band():
+    plant, seq = _new(strategy=Strategy.CIC)
+    seq.start_fit(0.0)
+    _drive(plant, seq, 25.0, until=lambda s: s.phase is Phase.HOLDING)
+    assert seq.phase is Phase.HOLDING
+    for j in range(1, 5):
+        assert 3.0 <= plant.joint_true_force_n(j) <= 8.0
