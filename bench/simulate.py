@@ -81,33 +81,62 @@ def plant_step_us(patient_id: str, commands: list[CommandFrame], config: PlantCo
     return statistics.median(per_step)
 
 
-def _area(filename: str) -> str:
+def _area(filename: str) -> str | None:
+    """The part of ShieldCare a source file belongs to; None for the stdlib and built-ins."""
     f = filename.replace("\\", "/")
-    if "/device/sim/" in f or f.endswith("/device/frames.py") or "/device/geometry" in f:
+    if "/device/" in f:
         return "plant"
+    if f.endswith("/backend/control/sequencer.py"):
+        return "sequencer"
+    if f.endswith("/backend/control/safety.py"):
+        return "safety"
     if "/backend/control/" in f:
-        return "controller"
+        return "control laws"
     if f.endswith("/backend/experiments/run.py"):
         return "recording"
     if "/numpy/" in f:
         return "numpy"
-    return "other"
+    if str(_REPO_ROOT) in f:
+        return "other"
+    return None
 
 
 def profile_split(patient_id: str, hold_s: float) -> dict[str, float]:
-    """Share of one profiled run_fit's time per area; built-ins are charged to their callers."""
+    """Share of one profiled run_fit's own time per area of the code.
+
+    Time spent in the standard library and built-ins (IntFlag operators, generated dataclass
+    ``__init__``, ``min``, ``round``…) is charged to the area that called them.
+    """
     prof = cProfile.Profile()
     prof.enable()
     run_mod.run_fit(get_patient(patient_id), ControlParams(), hold_s=hold_s)
     prof.disable()
-    stats = pstats.Stats(prof).stats  # type: ignore[attr-defined]
+    stats: dict[Any, Any] = pstats.Stats(prof).stats  # type: ignore[attr-defined]
+    memo: dict[Any, dict[str, float]] = {}
+
+    def areas_of(func: Any, depth: int = 0) -> dict[str, float]:
+        """Which areas a function's time belongs to, as fractions."""
+        if func in memo:
+            return memo[func]
+        own = _area(func[0])
+        if own is not None:
+            return {own: 1.0}
+        callers = stats.get(func, (0, 0, 0.0, 0.0, {}))[4]
+        weights = {c: v[2] for c, v in callers.items()}
+        total = sum(weights.values())
+        if depth > 8 or total <= 0.0:
+            return {"other": 1.0}
+        out: dict[str, float] = {}
+        for c, wt in weights.items():
+            for area, frac in areas_of(c, depth + 1).items():
+                out[area] = out.get(area, 0.0) + frac * wt / total
+        memo[func] = out
+        return out
+
     totals: dict[str, float] = {}
-    for (filename, _line, _name), (_cc, _nc, tt, _ct, callers) in stats.items():
-        if filename == "~" and callers:  # a built-in: split its time among its callers
-            for (cfile, _cl, _cn), (_c1, _c2, ctt, _c4) in callers.items():
-                totals[_area(cfile)] = totals.get(_area(cfile), 0.0) + ctt
-        else:
-            totals[_area(filename)] = totals.get(_area(filename), 0.0) + tt
+    for func, (_cc, _nc, tt, _ct, _callers) in stats.items():
+        for area, frac in areas_of(func).items():
+            totals[area] = totals.get(area, 0.0) + tt * frac
     whole = sum(totals.values()) or 1.0
     return {k: v / whole for k, v in sorted(totals.items(), key=lambda kv: -kv[1])}
 
@@ -150,9 +179,11 @@ def run(patient_id: str = "person1", repeats: int = 7, hold_s: float = 10.0,
         "non_plant_step_us": total_us - plant_us,
         "target_x_realtime": TARGET_X_REALTIME,
         "targets_met": x_rt >= TARGET_X_REALTIME,
-        "deterministic": first.t_s.shape == r.t_s.shape and bool((first.true_force_n == r.true_force_n).all()),
+        "deterministic": first.t_s.shape == r.t_s.shape
+        and bool((first.true_force_n == r.true_force_n).all()),
         "date": datetime.date.today().isoformat(),
-        "machine": f"{os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}",
+        "machine": f"{os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"{platform.system()}",
     }
     if profile or x_rt < TARGET_X_REALTIME:
         out["profile_share"] = profile_split(patient_id, hold_s)
@@ -170,11 +201,12 @@ def main(argv: list[str] | None = None) -> int:
     r = run(a.patient, a.repeats, a.hold_s, a.profile)
     print(f"FAVIC fit + {r['hold_s']:g} s hold on {r['patient']}: {r['outcome']}"
           + (f" (fitted at {r['t_fitted_s']:.2f} s)" if r["t_fitted_s"] is not None else ""))
-    print(f"  {r['steps']} steps = {r['sim_s']:.2f} s simulated; wall median {r['median_wall_s']:.3f} s"
-          f" (min {r['min_wall_s']:.3f} s) over {r['repeats']} runs; warm-up {r['warmup_wall_s']:.2f} s")
+    print(f"  {r['steps']} steps = {r['sim_s']:.2f} s simulated; wall median "
+          f"{r['median_wall_s']:.3f} s (min {r['min_wall_s']:.3f} s) over {r['repeats']} runs; "
+          f"warm-up {r['warmup_wall_s']:.2f} s")
     print(f"  x_realtime {r['x_realtime']:.0f} (target ≥ {TARGET_X_REALTIME:.0f})")
-    print(f"  per step: {r['total_step_us']:.1f} µs in all, ShieldPlant.step {r['plant_step_us']:.1f} µs,"
-          f" controller + recording {r['non_plant_step_us']:.1f} µs")
+    print(f"  per step: {r['total_step_us']:.1f} µs in all, ShieldPlant.step "
+          f"{r['plant_step_us']:.1f} µs, controller + recording {r['non_plant_step_us']:.1f} µs")
     if "profile_share" in r:
         split = ", ".join(f"{k} {v:.0%}" for k, v in r["profile_share"].items())
         print(f"  profiled run (cProfile inflates calls): {split}")

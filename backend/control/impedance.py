@@ -31,6 +31,7 @@ class ImpedanceLaw:
 
     __slots__ = (
         "_alpha",
+        "_force_f",
         "_fuzzy",
         "_lam_acc",
         "_prev_df",
@@ -70,6 +71,7 @@ class ImpedanceLaw:
         self.phi_k = 0.0
         self._lam_acc = 0.0
         self._prev_df: float | None = None
+        self._force_f: float | None = None
         self.dfc_n_s = 0.0
         p = self.p
         self.b_v = p.b0 + (p.b_l if self.strategy is Strategy.AVIC_HIGH_B else 0.0)
@@ -81,7 +83,12 @@ class ImpedanceLaw:
         if not math.isfinite(force_n):
             # no information this sample: hold the correction; the safety supervisor acts
             return self.e_rad
-        df = force_n - target_n  # Δf = f_e − f_d
+        # measurement noise (0.1–0.5 N rms) would otherwise move the joint: a light low-pass
+        if self._force_f is None or p.force_filter_s <= 0.0:
+            self._force_f = force_n
+        else:
+            self._force_f += dt_s / (p.force_filter_s + dt_s) * (force_n - self._force_f)
+        df = self._force_f - target_n  # Δf = f_e − f_d
         # δ_fc: the error's rate of change, first-order low-passed (eq. 6)
         if self._prev_df is None:
             self._prev_df = df

@@ -10,7 +10,7 @@ figure             definition                           window
 =================  ===================================  ===============================
 contact_s          first of 3 samples in a row > thr    [move_start_s, end_s]
 steady_start_s     first t with every sample in band    [t, t + band_hold_s] ⊆ [contact_s, end_s]
-rmse_n             eq. 8                                [steady_start_s, end_s]
+rmse_n             eq. 8                                [steady_start_s, end_s], ≥ min window
 rmse_contact_n     eq. 8                                [contact_s, contact_end_s or end_s]
 f_ss_n             mean force                           [end_s − ss_window_s, end_s]
 f_max_n            max force                            [contact_s, end_s]
@@ -186,6 +186,7 @@ def joint_metrics(
     band_hold_s: float = BAND_HOLD_S,
     ss_window_s: float = SS_WINDOW_S,
     contact_end_s: float | None = None,
+    min_steady_window_s: float = 0.0,
 ) -> JointMetrics:
     """Metrics of one joint's fit from its true contact force (see the module table).
 
@@ -193,8 +194,10 @@ def joint_metrics(
     joint locked). RMSE is eq. 8, overshoot eq. 9 with F_ss the mean of the last ``ss_window_s``.
     ``contact_end_s`` (default ``end_s``) ends the window of ``rmse_contact_n``: the fit
     comparison takes it to the end of the run, through the hold, so that it says how well the
-    joint tracked from first touch to the end of care. Raises ValueError on a malformed record
-    or window.
+    joint tracked from first touch to the end of care. ``min_steady_window_s``: the steady
+    window of ``rmse_n`` lasts at least this long, running on past ``end_s`` (the locked joint
+    still presses) when regulation ended sooner. Raises ValueError on a malformed record or
+    window.
     """
     t, f = _as_record(t_s, force_n)
     _check_window(move_start_s, end_s, target_n)
@@ -227,8 +230,10 @@ def joint_metrics(
     else:
         steady_s = float(t[i_steady])
         settling = steady_s - contact_s
-        rmse = _rmse(f[i_steady : move.stop] - target_n)
-        steady_window = end_s - steady_s
+        steady_end = max(end_s, steady_s + min_steady_window_s)
+        stop = _window(t, move_start_s, steady_end).stop if steady_end > end_s else move.stop
+        rmse = _rmse(f[i_steady:stop] - target_n)
+        steady_window = float(t[stop - 1]) - steady_s
     return JointMetrics(
         contacted=True,
         contact_s=contact_s,

@@ -40,10 +40,11 @@ class ImpedanceParams(BaseModel):
     adapt_band_n: float = Field(12.0, gt=0, le=20, description="adaptation band, N")
     b_min: float = Field(10.0, gt=0, description="floor on the varied damping (stability)")
     k_min: float = Field(5.0, gt=0, description="floor on the varied stiffness (stability)")
-    rate_filter_s: float = Field(0.02, gt=0, le=1, description="δ_fc low-pass time constant")
-    fuzzy_df_max_n: float = Field(6.0, gt=0, le=50, description="δ_f universe half-range, N")
-    fuzzy_dfc_max_n_s: float = Field(60.0, gt=0, le=1000, description="δ_fc half-range, N/s")
-    fuzzy_width_frac: float = Field(0.5, gt=0, le=3, description="Gaussian σ / grade spacing")
+    force_filter_s: float = Field(0.0, ge=0, le=0.5, description="f_e low-pass, s")
+    rate_filter_s: float = Field(0.03, gt=0, le=1, description="δ_fc low-pass time constant")
+    fuzzy_df_max_n: float = Field(4.0, gt=0, le=50, description="δ_f universe half-range, N")
+    fuzzy_dfc_max_n_s: float = Field(120.0, gt=0, le=1000, description="δ_fc half-range, N/s")
+    fuzzy_width_frac: float = Field(0.4, gt=0, le=3, description="Gaussian σ / grade spacing")
 
     def fuzzy_spec(self) -> FuzzySpec:
         """The fuzzy system's universes and output limits (b_l, k_l) from these parameters."""
@@ -75,32 +76,32 @@ class SequencerParams(BaseModel):
     target_n: float = Field(6.0, ge=3.0, le=8.0)
     contact_threshold_n: float = Field(0.15, gt=0, le=2.0)
     contact_samples: int = Field(3, ge=1, le=20)
-    contact_filter_s: float = Field(0.015, ge=0, le=0.2)
+    contact_filter_s: float = Field(0.028, ge=0, le=0.2)
     #: fast approach, as cylinder stroke speed (the valve gives ~60 mm/s at most)
-    fast_speed_mm_s: float = Field(45.0, gt=0, le=60)
+    fast_speed_mm_s: float = Field(60.0, gt=0, le=60)
     #: the fast approach slows to 5 mm/s + this × the remaining stroke (mm) near its end
-    approach_decel_per_s: float = Field(6.0, gt=0, le=100)
+    approach_decel_per_s: float = Field(15.0, gt=0, le=100)
     #: the search starts once the joint is within this of the end of the fast approach
-    catch_up_deg: float = Field(0.3, gt=0, le=5)
-    search_speed_deg_s: float = Field(1.0, gt=0, le=20)
+    catch_up_deg: float = Field(0.1, gt=0, le=5)
+    search_speed_deg_s: float = Field(1.5, gt=0, le=20)
     #: the fast approach stops this far short of the expected contact angle (deg)
-    search_margin_deg: float = Field(1.5, ge=0, le=20)
+    search_margin_deg: float = Field(1.2, ge=0, le=20)
     seed_phi_k: bool = True
     reanchor_frac: float = Field(1.0, ge=0, le=1)
     reanchor_offset_deg: float = Field(0.0, ge=-5, le=5)
     lock_band_frac: float = Field(0.02, gt=0, le=0.2)
-    band_stay_factor: float = Field(1.5, ge=1.0, le=5.0)
-    lock_dwell_s: float = Field(1.0, ge=0.05, le=10)
+    band_stay_factor: float = Field(2.5, ge=1.0, le=5.0)
+    lock_dwell_s: float = Field(0.6, ge=0.05, le=10)
     regulate_timeout_s: float = Field(3.0, gt=0, le=30)
     #: after the timeout, a joint whose force lies in this band (the comfortable 3–8 N, a
     #: margin below the ceiling) is locked where it is; otherwise the fit aborts
     accept_min_n: float = Field(3.0, ge=3.0, le=8.0)
     accept_max_n: float = Field(7.5, ge=3.0, le=8.0)
-    hold_band_n: float = Field(0.15, gt=0, le=2)
-    trim_band_n: float = Field(0.03, gt=0, le=1)
+    hold_band_n: float = Field(0.065, gt=0, le=2)
+    trim_band_n: float = Field(0.025, gt=0, le=1)
     trim_dwell_s: float = Field(0.1, ge=0, le=5)
     trim_timeout_s: float = Field(1.5, gt=0, le=30)
-    hold_filter_s: float = Field(0.1, gt=0, le=5)
+    hold_filter_s: float = Field(0.11, gt=0, le=5)
     retract_speed_deg_s: float = Field(15.0, gt=0, le=60)
 
 

@@ -17,7 +17,9 @@ cycle's board frame and what it is doing, and gets back the new trips. Rules ([�
   ``board_time_us`` did not advance) [stale data].
 * SENSOR_INVALID — a force NaN (never read as 0 N), a raw count outside the calibration's valid
   range, a non-finite angle or a malformed frame [NaN or out-of-range sensor values].
-* SENSOR_STUCK — a raw count identical for ``stuck_cycles`` frames while its joint moves.
+* SENSOR_STUCK — a raw count identical for ``stuck_cycles`` frames while the sensor is pressed
+  (above the contact threshold) and its joint bends by ``stuck_motion_deg``: a keel that moves
+  against the body must change the reading; a quiet, still sensor may not.
 * LOOP_OVERRUN — ``overrun_streak`` late cycles in a row [missed-deadline streak].
 * SUPPLY_PRESSURE — supply outside ``supply_min_kpa``…``supply_max_kpa`` or NaN, when asked.
 * BOARD_DEADMAN / BOARD_ESTOP / BOARD_CEILING / BOARD_FAULT — the board's own status and fault
@@ -71,6 +73,7 @@ class SafetyLimits:
     contact_threshold_n: float = 0.15
     stale_cycles: int = 3
     stuck_cycles: int = 100
+    stuck_motion_deg: float = 0.2  #: …while the joint bent at least this much
     overrun_streak: int = 5
     supply_min_kpa: float = 80.0
     supply_max_kpa: float = 140.0
@@ -234,6 +237,7 @@ class SafetySupervisor:
         self._last_raw: list[int] = [-1] * N_SENSORS
         self._over_ceiling: list[int] = [0] * N_SENSORS
         self._same_raw = [0] * N_SENSORS  # fresh frames in a row with this raw while moving
+        self._stuck_angle = [0.0] * N_SENSORS  # the joint's angle when that run began
         self._f_hist = [[math.nan] * _HIST for _ in range(N_JOINTS)]
         self._a_hist = [[math.nan] * _HIST for _ in range(N_JOINTS)]
         self._hist_pos = 0
@@ -342,7 +346,7 @@ class SafetySupervisor:
         lim = self.limits
         ceiling = lim.ceiling_n
         stuck = lim.stuck_cycles
-        last_raw, same_raw = self._last_raw, self._same_raw
+        last_raw, same_raw, stuck_angle = self._last_raw, self._same_raw, self._stuck_angle
         over = self._over_ceiling
         forces = frame.force_n
         isfinite = math.isfinite
@@ -360,9 +364,17 @@ class SafetySupervisor:
                     self._trip(out, TripCode.FORCE_CEILING, joint, s, _MSG_CEILING, value=f)
             else:
                 over[s] = 0
-            if joint == moving:
-                same_raw[s] = same_raw[s] + 1 if raw == last_raw[s] and same_raw[s] else 1
-                if same_raw[s] >= stuck:
+            # a quiet sensor may repeat its count while nothing changes; a stuck one repeats it
+            # while its keel moves against the body: count frames with the same raw value and
+            # trip once the joint has also bent by ``stuck_motion_deg`` meanwhile
+            if joint == moving and isfinite(f) and f > lim.contact_threshold_n:
+                angle = frame.angle_deg[joint - 1]
+                if raw == last_raw[s] and same_raw[s]:
+                    same_raw[s] += 1
+                else:
+                    same_raw[s] = 1
+                    stuck_angle[s] = angle
+                if same_raw[s] >= stuck and abs(angle - stuck_angle[s]) >= lim.stuck_motion_deg:
                     self._trip(out, TripCode.SENSOR_STUCK, joint, s, _MSG_STUCK)
             else:
                 same_raw[s] = 0

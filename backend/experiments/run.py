@@ -58,6 +58,9 @@ class FitRun:
         return self.true_force_n[:, list(JOINT_SENSORS[joint - 1])].min(axis=1)
 
 
+#: rmse_n's window: from settling to the end of the joint's regulation, at least this long
+STEADY_WINDOW_MIN_S = 1.0
+
 _FUZZY_CACHE: dict[FuzzySpec, FastFuzzy] = {}
 
 
@@ -131,7 +134,10 @@ def run_fit(
         ft = tf[:, list(JOINT_SENSORS[jc.joint - 1])].min(axis=1)
         start = jc.t_start if jc.t_start is not None else float(t[-1])
         end = jc.t_locked if jc.t_locked is not None else float(t[-1])
-        joints.append(joint_metrics(t, ft, target, start, end, contact_end_s=float(t[-1])))
+        joints.append(joint_metrics(
+                    t, ft, target, start, end, contact_end_s=float(t[-1]),
+                    min_steady_window_s=STEADY_WINDOW_MIN_S,
+                ))
     hold: list[dict[str, float | None]] = []
     if seq.t_fitted is not None:
         for j in range(1, N_JOINTS + 1):

@@ -39,7 +39,6 @@ from device.sim.sensors import SensorBank, SensorModel
 from device.sim.tissue import Tissue
 
 DT_S = 0.005
-_KeelSensors = tuple[tuple[int, Tissue, float], ...]
 LIFT_TIME_S = 3.0  #: the shield's lift from stowed to raised (a timed, interlocked motion)
 
 # Constants of the inlined hot path in ShieldPlant.step (computed as device.geometry does).
@@ -54,6 +53,8 @@ _LIFT_DOWN = int(Status.LIFT_DOWN)
 _LIFT_UP = int(Status.LIFT_UP)
 _LIFT_MOVING = int(Status.LIFT_MOVING)
 _ESTOP = int(Status.ESTOP)
+#: a keel's sensors as (sensor index, its tissue, contact angle in rad)
+_KeelSensors = tuple[tuple[int, Tissue, float], ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,7 +77,11 @@ def noise_generator(seed: int) -> np.random.Generator:
 
 
 class ShieldPlant:
-    """Valve, four cylinders, keels, seven sensors and the patient's tissue."""
+    """Valve, four cylinders, keels, seven sensors and the patient's tissue.
+
+    ``cylinders``, ``tissues`` and the patient's contact angles are bound into the stepping
+    loop at construction: change their state freely, but do not replace the objects.
+    """
 
     def __init__(self, patient: VirtualPatient, config: PlantConfig | None = None) -> None:
         self.patient = patient
@@ -118,9 +123,9 @@ class ShieldPlant:
             keel_sensors = tuple((i, self.tissues[i], self._contact_rad[i][1]) for i in sensors)
             self._keels.append((j, self.cylinders[j], LEVER_MM[j], JOINT_RANGE_DEG[j],
                                 self._phase[j], keel_sensors))
-        #: each joint's angle (deg) at the end of the last step, for the frame
-        self._angle_deg = [stroke_to_angle_deg(j + 1, c.stroke_mm)
-                           for j, c in enumerate(self.cylinders)]
+        #: each joint's stroke (mm) and angle (deg) at the end of the last step, for the frame
+        self._stroke_mm = [c.stroke_mm for c in self.cylinders]
+        self._angle_deg = [stroke_to_angle_deg(j + 1, s) for j, s in enumerate(self._stroke_mm)]
 
     # -- faults and events ----------------------------------------------------------------
     def inject_sensor_fault(self, sensor: int, fault: str | None) -> None:
@@ -173,6 +178,7 @@ class ShieldPlant:
         true_f = self.true_force_n
         shift = self.shift_mm
         angles = self._angle_deg
+        strokes = self._stroke_mm
         sin = math.sin
         for _ in range(self._substeps):
             self.t_s += h
@@ -207,6 +213,7 @@ class ShieldPlant:
                         angle = rng_deg * (_LIN * u + _QUAD * u * u)
                         theta = angle * _DEG2RAD
                 angles[j] = angle
+                strokes[j] = cyl.stroke_mm
                 for i, tis, contact in keel_sensors:
                     d = lever * (theta - contact) + surf
                     # a tissue at rest out of contact stays at zero: skip its update
@@ -229,7 +236,7 @@ class ShieldPlant:
         return SensorFrame(
             raw,
             force,
-            tuple([c.stroke_mm for c in self.cylinders]),
+            tuple(strokes),
             tuple(angles),
             supply,
             round(self.t_s * 1e6),

@@ -16,15 +16,15 @@ from __future__ import annotations
 
 import math
 
-VALVE_DEADBAND_V = 0.02
+VALVE_DEADBAND_V = 0.005
 VALVE_TAU_S = 0.0016
 V_FLOW_MAX_MM_S = 80.0  #: free-piston speed at full valve opening and 120 kPa supply
 SUPPLY_NOMINAL_KPA = 120.0
 PISTON_AREA_MM2 = 113.0  #: 12 mm bore
 K_AIR_N_PER_MM = 6.0  #: trapped-air stiffness γ·p·A²/V at mid stroke, both chambers
 VISCOUS_N_S_PER_MM = 0.3  #: seal friction: free-space lag c / K_AIR = 50 ms
-COULOMB_N = 0.05
-STATIC_N = 0.08
+COULOMB_N = 0.03
+STATIC_N = 0.05
 LEAK_TAU_S = 600.0  #: a locked cylinder's pressure force decays this slowly (seal leak)
 
 
@@ -40,7 +40,9 @@ def valve_opening(valve_v: float) -> float:
 class Cylinder:
     """State of one cylinder: stroke (mm), velocity (mm/s), pressure force (N)."""
 
-    __slots__ = ("_leak_a", "_leak_key", "force_p_n", "leak_tau_s", "stroke_mm", "velocity_mm_s")
+    __slots__ = (
+        "_leak_a", "_leak_dt", "_leak_tau", "force_p_n", "leak_tau_s", "stroke_mm", "velocity_mm_s",
+    )
 
     def __init__(self, stroke_mm: float = 0.0) -> None:
         self.stroke_mm = stroke_mm
@@ -49,7 +51,7 @@ class Cylinder:
         self.leak_tau_s = LEAK_TAU_S
         # exp(−dt/τ_leak) for the (dt, τ) it was computed for: a locked cylinder steps every
         # sample, and set_leak may change τ at any time
-        self._leak_key = (0.0, 0.0)
+        self._leak_dt = self._leak_tau = math.nan
         self._leak_a = 1.0
 
     def step(
@@ -65,9 +67,8 @@ class Cylinder:
         k_air = K_AIR_N_PER_MM
         if not open_:
             v_flow_mm_s = 0.0
-            key = (dt_s, self.leak_tau_s)
-            if key != self._leak_key:
-                self._leak_key = key
+            if dt_s != self._leak_dt or self.leak_tau_s != self._leak_tau:
+                self._leak_dt, self._leak_tau = dt_s, self.leak_tau_s
                 self._leak_a = math.exp(-dt_s / self.leak_tau_s)
             self.force_p_n *= self._leak_a
         net = self.force_p_n + k_air * dt_s * v_flow_mm_s - load_n

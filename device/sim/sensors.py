@@ -32,7 +32,7 @@ from device.frames import N_SENSORS
 SENSOR_FAULTS = ("dropout", "stuck", "nan", "out_of_range")
 #: samples of noise drawn per numpy call (×7 sensors); changing it does not change the stream
 NOISE_BLOCK = 1024
-_NO_NOISE = (0.0,) * N_SENSORS
+_NO_NOISE = [0.0] * N_SENSORS  # never mutated
 
 
 @functools.lru_cache(maxsize=64)
@@ -81,13 +81,15 @@ class SensorBank:
         self._c = [c.gain * b + c.offset
                    for c, b in zip(self.calibration, self._bias, strict=True)]
         self._force_of_count = [_force_of_count(c) for c in self.calibration]
+        self._per_sensor = list(zip(self._a, self._c, self._force_of_count, strict=True))
         # latency: a ring of the last ``latency_samples`` true-force vectors, oldest at _hist_i
         self._hist: list[list[float]] = [[0.0] * N_SENSORS
                                          for _ in range(max(model.latency_samples, 0))]
         self._hist_i = 0
         self._noise_rng = noise_rng if noise_rng is not None else np.random.default_rng(
             rng.getrandbits(64))
-        self._noise_rows: list[list[float]] = []  # pre-drawn noise in counts, one row a sample
+        # pre-drawn noise in counts, one row of 7 a sample (see _draw_noise)
+        self._noise_rows: list[list[float]] = []
         self._noise_i = 0
         self._noise_for = math.nan  # the noise rms the rows were scaled for
         self.faults: dict[int, str] = {}
@@ -106,34 +108,36 @@ class SensorBank:
             )
         self.faults[sensor] = fault
 
-    def _noise_row(self, noise_rms_n: float) -> list[float]:
-        """This sample's noise (counts) for the 7 sensors, drawing a new block when needed."""
-        i = self._noise_i
-        if i >= len(self._noise_rows) or noise_rms_n != self._noise_for:
-            # one numpy call per NOISE_BLOCK samples; scaled to counts per sensor here, once
-            scale = noise_rms_n * np.asarray([c.gain for c in self.calibration])
-            z = self._noise_rng.standard_normal((NOISE_BLOCK, N_SENSORS))
-            self._noise_rows = (z * scale).tolist()
-            self._noise_for = noise_rms_n
-            i = 0
-        self._noise_i = i + 1
-        return self._noise_rows[i]
+    def _draw_noise(self, noise_rms_n: float) -> None:
+        """Draw the next NOISE_BLOCK samples of noise, in counts, for the 7 sensors."""
+        scale = noise_rms_n * np.asarray([c.gain for c in self.calibration])
+        z = self._noise_rng.standard_normal((NOISE_BLOCK, N_SENSORS))
+        self._noise_rows = (z * scale).tolist()
+        self._noise_for = noise_rms_n
+        self._noise_i = 0
 
     def read(self, true_force_n: list[float]) -> tuple[tuple[int, ...], tuple[float, ...]]:
         """Raw counts and calibrated forces (N, NaN when invalid) for this sample."""
-        if self._hist:  # latency: read the oldest stored sample, store this one in its place
+        hist = self._hist
+        if hist:  # latency: read the oldest stored sample, store this one in its place
             k = self._hist_i
-            f_in = self._hist[k]
-            self._hist[k] = list(true_force_n)
-            self._hist_i = (k + 1) % len(self._hist)
+            f_in = hist[k]
+            hist[k] = list(true_force_n)
+            k += 1
+            self._hist_i = 0 if k == len(hist) else k
         else:
             f_in = true_force_n
         noise = self.model.noise_rms_n
-        noise_row = self._noise_row(noise) if noise else _NO_NOISE
+        if noise:
+            if self._noise_i >= len(self._noise_rows) or noise != self._noise_for:
+                self._draw_noise(noise)
+            noise_row = self._noise_rows[self._noise_i]
+            self._noise_i += 1
+        else:
+            noise_row = _NO_NOISE
         raws: list[int] = []
         forces: list[float] = []
-        per_sensor = zip(f_in, self._a, self._c, noise_row, self._force_of_count, strict=True)
-        for f, a, c, e, table in per_sensor:
+        for f, (a, c, table), e in zip(f_in, self._per_sensor, noise_row, strict=True):
             raw = round(a * f + c + e)
             raw = 0 if raw < 0 else (ADC_MAX if raw > ADC_MAX else raw)  # the ADC saturates
             raws.append(raw)

@@ -212,12 +212,26 @@ def test_nan_angle_and_malformed_frame_trip_invalid(feed: Feed) -> None:
 
 
 # --- stuck sensor --------------------------------------------------------------------------------
+def _bending(n: int, joint: int = 2) -> tuple[float, ...]:
+    angles = [5.0] * 4
+    angles[joint - 1] = 5.0 + 0.01 * n  # the keel keeps bending, 0.01° a frame
+    return tuple(angles)
+
+
 def test_stuck_raw_trips_after_stuck_cycles_while_joint_moves(feed: Feed) -> None:
     raws = [1900 + s for s in range(7)]
-    for _ in range(99):
-        assert feed.step(raw=raws, moving=2) == []
-    trips = feed.step(raw=raws, moving=2)
+    for n in range(99):
+        assert feed.step(raw=raws, forces=(5.0,) * 7, angles=_bending(n), moving=2) == []
+    trips = feed.step(raw=raws, forces=(5.0,) * 7, angles=_bending(99), moving=2)
     assert [desc(t) for t in trips] == [(TripCode.SENSOR_STUCK, 2, 2, VENT)]  # one for the pair
+
+
+def test_a_quiet_still_or_unloaded_sensor_is_not_stuck(feed: Feed) -> None:
+    raws = [1900] * 7
+    for _ in range(300):  # pressed, but the keel is not moving: a steady count is plausible
+        assert feed.step(raw=raws, forces=(5.0,) * 7, moving=2) == []
+    for n in range(300):  # moving, but nothing touches the sensor yet
+        assert feed.step(raw=raws, forces=(0.0,) * 7, angles=_bending(n), moving=2) == []
 
 
 def test_stuck_raw_does_not_trip_when_locked_or_for_other_joints(feed: Feed) -> None:

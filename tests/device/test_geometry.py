@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -47,7 +48,7 @@ def test_inverse_over_the_whole_range(joint: int) -> None:
 @pytest.mark.parametrize("joint", JOINTS)
 def test_strictly_monotone(joint: int) -> None:
     angles = [stroke_to_angle_deg(joint, s) for s in STROKES]
-    assert all(b > a for a, b in zip(angles, angles[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(angles))
 
 
 @pytest.mark.parametrize("joint", JOINTS)
@@ -74,4 +75,4 @@ def test_slope_positive_and_rising(joint: int) -> None:
     # the lever arm grows as the keel bends: dθ/ds rises along the stroke
     slopes = [dangle_dstroke_rad_per_mm(joint, s) for s in STROKES]
     assert min(slopes) > 0.0
-    assert all(b > a for a, b in zip(slopes, slopes[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(slopes))

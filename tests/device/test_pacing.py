@@ -103,7 +103,9 @@ def test_a_short_real_time_run_is_not_faster_than_real_time() -> None:
     plant = ShieldPlant(TABLE2_PATIENTS[0], PlantConfig(start_raised=True))
     got: list[tuple[float, SensorFrame]] = []
     t0 = time.perf_counter()
-    stats = run_paced(plant, hold_command, 40, on_frame=lambda f: got.append((time.perf_counter(), f)))
+    stats = run_paced(
+        plant, hold_command, 40, on_frame=lambda f: got.append((time.perf_counter(), f))
+    )
     wall = time.perf_counter() - t0
     n = 40
     assert stats.cycles == n and len(got) == n

@@ -39,7 +39,8 @@ REPO = Path(__file__).resolve().parents[2]
 def test_the_ten_subjects_of_table_2() -> None:
     assert len(TABLE2_PATIENTS) == 10
     for p, (label, sex, age, w, h, bmi) in zip(TABLE2_PATIENTS, TABLE2, strict=True):
-        assert (p.label, p.sex, p.age, p.weight_kg, p.height_cm, p.bmi) == (label, sex, age, w, h, bmi)
+        got = (p.label, p.sex, p.age, p.weight_kg, p.height_cm, p.bmi)
+        assert got == (label, sex, age, w, h, bmi)
         assert p.id == label.lower()
         assert get_patient(p.id) is p
 

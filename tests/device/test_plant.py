@@ -9,7 +9,12 @@ from collections.abc import Callable
 import pytest
 
 from device.frames import JOINT_SENSORS, VALVE_CENTRE_V, CommandFrame, SensorFrame, Status
-from device.geometry import JOINT_RANGE_DEG, LEVER_MM, dangle_dstroke_rad_per_mm, stroke_to_angle_deg
+from device.geometry import (
+    JOINT_RANGE_DEG,
+    LEVER_MM,
+    dangle_dstroke_rad_per_mm,
+    stroke_to_angle_deg,
+)
 from device.sim.patients import TABLE2_PATIENTS, VirtualPatient
 from device.sim.plant import DT_S, LIFT_TIME_S, PlantConfig, ShieldPlant
 from device.sim.pneumatics import K_AIR_N_PER_MM, PISTON_AREA_MM2, V_FLOW_MAX_MM_S
@@ -57,7 +62,9 @@ def scripted(n: int) -> CommandFrame:
     return cmd(seq=n)
 
 
-def run(p: ShieldPlant, n: int, source: Callable[[int], CommandFrame] = scripted) -> list[SensorFrame]:
+def run(
+    p: ShieldPlant, n: int, source: Callable[[int], CommandFrame] = scripted
+) -> list[SensorFrame]:
     return [p.step(source(k)) for k in range(n)]
 
 
@@ -226,7 +233,7 @@ def test_supply_pressure_drop_limits_the_force() -> None:
             peak = max(peak, p.true_force_n[0] + p.true_force_n[1])
         return p, peak
 
-    nominal, peak_nominal = stalled(120.0)
+    _, peak_nominal = stalled(120.0)
     low, peak_low = stalled(25.0)
     f_max = 25.0 * PISTON_AREA_MM2 * 1e-3
     assert abs(low.cylinders[0].force_p_n) <= f_max + 1e-9

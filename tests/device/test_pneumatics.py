@@ -6,6 +6,7 @@ docstring promises, whatever their values.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -50,7 +51,7 @@ def test_full_scale_clipped_and_odd() -> None:
     assert valve_opening(-3.0) == pytest.approx(-1.0)
     vs = np.linspace(0.0, 10.0, 1001)
     u = [valve_opening(float(v)) for v in vs]
-    assert all(b >= a for a, b in zip(u, u[1:], strict=False))
+    assert all(b >= a for a, b in itertools.pairwise(u))
     for v in np.linspace(0.0, 5.0, 51):
         assert valve_opening(5.0 + float(v)) == pytest.approx(-valve_opening(5.0 - float(v)))
 

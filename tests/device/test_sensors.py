@@ -78,9 +78,8 @@ def test_latency_in_samples(latency: int) -> None:
 def test_same_seeds_same_readings_and_a_new_noise_seed_new_noise() -> None:
     model = SensorModel(noise_rms_n=0.2)
     forces = [[3.0 + 0.01 * k] * N_SENSORS for k in range(2 * NOISE_BLOCK + 5)]
-    a = [bank(model).read(f) for f in forces]
-    b = [bank(model).read(f) for f in forces]
-    c = [bank(model, noise_seed=99).read(f) for f in forces]
+    banks = [bank(model), bank(model), bank(model, noise_seed=99)]
+    a, b, c = ([sb.read(f) for f in forces] for sb in banks)
     assert a == b
     assert a != c
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -15,7 +16,8 @@ G_INF = 1.0 - sum(RELAX_G)
 
 def relaxation(t_s: float) -> float:
     """The documented relaxation function G(t) = g∞ + Σ gᵢ·exp(−t/τᵢ)."""
-    return G_INF + sum(g * math.exp(-t_s / tau) for g, tau in zip(RELAX_G, RELAX_TAU_S, strict=True))
+    terms = zip(RELAX_G, RELAX_TAU_S, strict=True)
+    return G_INF + sum(g * math.exp(-t_s / tau) for g, tau in terms)
 
 
 def test_documented_constants() -> None:
@@ -38,7 +40,7 @@ def test_stiffness_rises_with_indentation() -> None:
     tis = Tissue(1.0, DT)
     ds = np.linspace(0.01, 2.0, 200)
     k = [tis.tangent_n_per_mm(float(d)) for d in ds]
-    assert all(b > a for a, b in zip(k, k[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(k))
     # light touch ~1 N/mm, tens of N/mm deep in (DESIGN.md §3)
     assert tis.tangent_n_per_mm(1e-6) == pytest.approx(K1_N_PER_MM, rel=1e-4)
     assert 0.5 <= K1_N_PER_MM <= 3.0
@@ -64,7 +66,7 @@ def test_relaxation_under_held_indentation_follows_g() -> None:
     f_el = tis.elastic_n(d)
     forces = hold(tis, d, 60.0)  # indented within one step, then held
     assert min(forces) > 0.0
-    assert all(b <= a for a, b in zip(forces, forces[1:], strict=False))  # only relaxes
+    assert all(b <= a for a, b in itertools.pairwise(forces))  # only relaxes
     for t in (0.05, 0.2, 1.0, 3.0, 9.0, 30.0, 59.0):
         n = round(t / DT)  # forces[n - 1] is at time n·dt; the ramp took the first step
         assert forces[n - 1] / f_el == pytest.approx(relaxation(t - DT / 2), abs=0.003), t
@@ -86,7 +88,8 @@ def test_time_constants_show_in_the_decay() -> None:
     # is the 1 s term (the 0.05 s term is gone by then)
     t = (np.arange(len(forces)) + 1) * DT
     g3, tau3 = RELAX_G[2], RELAX_TAU_S[2]
-    slow = g3 * tis.elastic_n(0.8) * tau3 / DT * (1 - math.exp(-DT / tau3)) * np.exp(-(t - DT) / tau3)
+    amp = g3 * tis.elastic_n(0.8) * tau3 / DT * (1 - math.exp(-DT / tau3))
+    slow = amp * np.exp(-(t - DT) / tau3)
     mid = excess - slow
     j1, j2 = round(1.0 / DT), round(3.0 / DT)
     tau_mid = (j2 - j1) * DT / math.log(mid[j1] / mid[j2])
