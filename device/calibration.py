@@ -13,8 +13,9 @@ from dataclasses import dataclass
 GAIN_COUNTS_PER_N = 195.298
 OFFSET_COUNTS = 837.397
 ADC_MAX = 4095
-#: counts below this (well under the zero-load offset) mean a broken / unplugged sensor
-RAW_MIN_VALID = 600
+#: counts below this (≈ −3.3 N, far under the zero-load offset even with 0.5 N rms noise)
+#: mean a broken or unplugged sensor
+RAW_MIN_VALID = 200
 #: counts at or above this are saturated (≈ 16.7 N)
 RAW_MAX_VALID = 4090
 

@@ -102,6 +102,9 @@ class SequencerParams(BaseModel):
     trim_dwell_s: float = Field(0.1, ge=0, le=5)
     trim_timeout_s: float = Field(1.5, gt=0, le=30)
     hold_filter_s: float = Field(0.11, gt=0, le=5)
+    #: soft force limit on every sensor of the moving joint (N), under the 8 N hard ceiling
+    soft_limit_n: float = Field(7.3, ge=3.0, le=8.0)
+    soft_backoff_deg_s: float = Field(2.0, gt=0, le=30)
     retract_speed_deg_s: float = Field(15.0, gt=0, le=60)
 
 

@@ -28,7 +28,7 @@ from backend.control.fuzzy_fast import FastFuzzy
 from backend.control.impedance import ImpedanceLaw
 from backend.control.params import ControlParams
 from backend.control.pid import PositionPid
-from device.frames import JOINT_SENSORS, N_JOINTS, VALVE_CENTRE_V, SensorFrame
+from device.frames import JOINT_SENSORS, N_JOINTS, N_SENSORS, VALVE_CENTRE_V, SensorFrame
 from device.geometry import JOINT_RANGE_DEG, angle_to_stroke_mm, dangle_dstroke_rad_per_mm
 
 DT_S = 0.005
@@ -100,6 +100,7 @@ class JointCtl:
         self.t_locked: float | None = None
         self.t_phase = 0.0
         self.angle = 0.0  #: last measured angle (deg)
+        self.limited = False  #: the soft force limit has acted on this joint
 
 
 class FitSequencer:
@@ -125,6 +126,7 @@ class FitSequencer:
         self.t_fit_start: float | None = None
         self.t_fitted: float | None = None
         self.trims = 0
+        self._sensor_f = [0.0] * N_SENSORS  #: low-passed force of every sensor (N)
 
     # -- commands ---------------------------------------------------------------------------
     def start_fit(self, t_s: float, target_n: float | None = None) -> None:
@@ -184,6 +186,10 @@ class FitSequencer:
         # runs on a 15 ms low-pass of the feedback
         a_contact = DT_S / (sp.contact_filter_s + DT_S)
         a_hold = DT_S / (sp.hold_filter_s + DT_S)
+        # every sensor lightly low-passed (noise must not look like a press) for the soft limit
+        for i, fi in enumerate(frame.force_n):
+            if math.isfinite(fi):
+                self._sensor_f[i] += a_contact * (fi - self._sensor_f[i])
         for jc, f in zip(self.joints, forces, strict=True):
             jc.angle = frame.angle_deg[jc.joint - 1]
             if math.isfinite(f):
@@ -205,9 +211,37 @@ class FitSequencer:
         self._advance(jc, f, angle, t_s)
         if self.active is None or self.joints[self.active - 1] is not jc:
             return Actuation(VALVE_CENTRE_V, 0)
+        self._limit_force(jc, frame, angle)
         s_ref = angle_to_stroke_mm(jc.joint, jc.cmd_deg)
         valve = VALVE_CENTRE_V + jc.pid.update(s_ref - stroke, DT_S)
         return Actuation(valve, 1 << (jc.joint - 1))
+
+    def _limit_force(self, jc: JointCtl, frame: SensorFrame, angle: float) -> None:
+        """Soft force limit, below the supervisor's hard ceiling, whatever the strategy.
+
+        While any sensor of the moving joint reads above ``soft_limit_n`` the command may not
+        press further: it is pulled back to the measured angle and then backs off at
+        ``soft_backoff_deg_s`` until the force is under the limit again. The impedance
+        correction follows, so the law resumes from there. The hard ceiling (8 N) stays with
+        the safety supervisor; this keeps a stiff body from reaching it.
+        """
+        sp = self.params.sequencer
+        peak = max(self._sensor_f[i] for i in JOINT_SENSORS[jc.joint - 1])
+        if not peak > sp.soft_limit_n:  # NaN: the supervisor handles it
+            return
+        limited = min(jc.cmd_deg, angle) - sp.soft_backoff_deg_s * DT_S
+        if limited < jc.cmd_deg:
+            if jc.phase in (JointPhase.REGULATE, JointPhase.TRIM, JointPhase.SEARCH):
+                jc.law.e_rad += math.radians(jc.cmd_deg - limited)
+                jc.law.de_rad_s = max(jc.law.de_rad_s, 0.0)
+            jc.cmd_deg = max(limited, 0.0)
+            if not jc.limited:
+                self._emit(
+                    frame.board_time_us * 1e-6, "force_limited", jc.joint,
+                    f"joint {jc.joint} held back at {peak:.1f} N "
+                    f"(soft limit {sp.soft_limit_n:g} N)",
+                )
+            jc.limited = True
 
     # -- internals ----------------------------------------------------------------------------
     def _joint_forces(self, frame: SensorFrame) -> list[float]:
@@ -361,6 +395,9 @@ class FitSequencer:
         worst_dev = sp.hold_band_n
         for jc in self.joints:
             dev = abs(jc.force_f - self.target_n)
+            # a locked joint whose tighter sensor presses above the soft limit comes first
+            if max(self._sensor_f[i] for i in JOINT_SENSORS[jc.joint - 1]) > sp.soft_limit_n:
+                dev += 10.0
             if jc.phase is JointPhase.LOCKED and dev > worst_dev:
                 worst, worst_dev = jc, dev
         if worst is None:

@@ -79,8 +79,8 @@ def noise_generator(seed: int) -> np.random.Generator:
 class ShieldPlant:
     """Valve, four cylinders, keels, seven sensors and the patient's tissue.
 
-    ``cylinders``, ``tissues`` and the patient's contact angles are bound into the stepping
-    loop at construction: change their state freely, but do not replace the objects.
+    ``cylinders``, ``tissues`` and the patient's contact angles and breathing are bound into
+    the stepping loop at construction: change their state freely, but do not replace them.
     """
 
     def __init__(self, patient: VirtualPatient, config: PlantConfig | None = None) -> None:
@@ -115,6 +115,9 @@ class ShieldPlant:
                 self._contact_rad.append((j, math.radians(patient.contact_deg[j] + asym)))
         self._spool_a = math.exp(-cfg.dt_s / VALVE_TAU_S)
         self._substeps = max(cfg.substeps, 1)
+        # breathing at the body surface: amplitude (mm) and angular frequency (rad/s)
+        self._breath_amp = cfg.breathing_scale * patient.breathing_mm
+        self._breath_w = 2.0 * math.pi * patient.breathing_hz
         # Per keel, what the hot loop of step() needs, bundled once: joint index, cylinder,
         # lever (mm), range (deg), breathing phase and its sensors as (index, tissue, contact
         # angle in rad). Iterating these tuples is much cheaper than indexing parallel lists.
@@ -169,12 +172,12 @@ class ShieldPlant:
         supply = self.supply_kpa
         v_flow = 0.0
         if n_open:
-            v_flow = self.spool * V_FLOW_MAX_MM_S * math.sqrt(max(supply, 0.0) / SUPPLY_NOMINAL_KPA)
+            p_supply = supply if supply > 0.0 else 0.0
+            v_flow = self.spool * V_FLOW_MAX_MM_S * math.sqrt(p_supply / SUPPLY_NOMINAL_KPA)
             v_flow /= n_open
         h = self._h
-        p = self.patient
-        breath_amp = self.config.breathing_scale * p.breathing_mm
-        w = 2.0 * math.pi * p.breathing_hz
+        breath_amp = self._breath_amp
+        w = self._breath_w
         true_f = self.true_force_n
         shift = self.shift_mm
         angles = self._angle_deg
@@ -218,7 +221,11 @@ class ShieldPlant:
                     d = lever * (theta - contact) + surf
                     # a tissue at rest out of contact stays at zero: skip its update
                     true_f[i] = tis.step(d) if (d > 0.0 or tis.f_el > 0.0 or tis.force_n) else 0.0
-        self._step_lift(cmd.lift if not self.estop else 0)
+        # the lift: a timed motion between stowed (0) and raised (1)
+        lift = self.lift_cmd = 0 if self.estop else cmd.lift
+        if lift:
+            pos = self.lift_pos + lift * self.config.dt_s / LIFT_TIME_S
+            self.lift_pos = min(max(pos, 0.0), 1.0)
         self.last_seq = cmd.seq
         raw, force = self.sensors.read(true_f)
         status = 0
@@ -244,12 +251,6 @@ class ShieldPlant:
             0,
             cmd.seq,
         )
-
-    def _step_lift(self, lift: int) -> None:
-        self.lift_cmd = lift
-        if lift:
-            pos = self.lift_pos + lift * self.config.dt_s / LIFT_TIME_S
-            self.lift_pos = min(max(pos, 0.0), 1.0)
 
     def joint_true_force_n(self, joint: int) -> float:
         """True contact force (N) fed back for joint 1…4: the minimum of its sensor pair."""

@@ -137,7 +137,9 @@ class SensorBank:
             noise_row = _NO_NOISE
         raws: list[int] = []
         forces: list[float] = []
-        for f, (a, c, table), e in zip(f_in, self._per_sensor, noise_row, strict=True):
+        # all three have N_SENSORS items by construction; zip(strict=True) would double the
+        # cost of this loop (a keyword call to a builtin is slow in CPython 3.11)
+        for f, (a, c, table), e in zip(f_in, self._per_sensor, noise_row):  # noqa: B905
             raw = round(a * f + c + e)
             raw = 0 if raw < 0 else (ADC_MAX if raw > ADC_MAX else raw)  # the ADC saturates
             raws.append(raw)
