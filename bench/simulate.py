@@ -68,8 +68,8 @@ def record_commands(patient_id: str, hold_s: float) -> tuple[list[CommandFrame],
 
 
 def plant_step_us(patient_id: str, commands: list[CommandFrame], config: PlantConfig,
-                  repeats: int) -> float:
-    """Median cost (µs) of ShieldPlant.step over the recorded commands, fresh plant each time."""
+                  repeats: int) -> list[float]:
+    """Cost (µs) of ShieldPlant.step over the recorded commands, one figure per fresh plant."""
     per_step: list[float] = []
     for _ in range(repeats):
         plant = ShieldPlant(get_patient(patient_id), config)
@@ -78,7 +78,7 @@ def plant_step_us(patient_id: str, commands: list[CommandFrame], config: PlantCo
         for c in commands:
             step(c)
         per_step.append((time.perf_counter() - t) / len(commands) * 1e6)
-    return statistics.median(per_step)
+    return per_step
 
 
 def _area(filename: str) -> str | None:
@@ -158,7 +158,8 @@ def run(patient_id: str = "person1", repeats: int = 7, hold_s: float = 10.0,
     sim_s = steps * DT_S
     median_wall = statistics.median(walls)
     commands, config = record_commands(patient_id, hold_s)
-    plant_us = plant_step_us(patient_id, commands, config, repeats)
+    plant_runs = plant_step_us(patient_id, commands, config, max(repeats, 15))
+    plant_us = statistics.median(plant_runs)
     total_us = median_wall / steps * 1e6
     x_rt = sim_s / median_wall
     out: dict[str, Any] = {
@@ -175,6 +176,7 @@ def run(patient_id: str = "person1", repeats: int = 7, hold_s: float = 10.0,
         "warmup_wall_s": warmup_s,
         "x_realtime": x_rt,
         "plant_step_us": plant_us,
+        "plant_step_min_us": min(plant_runs),
         "total_step_us": total_us,
         "non_plant_step_us": total_us - plant_us,
         "target_x_realtime": TARGET_X_REALTIME,
@@ -206,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
           f"warm-up {r['warmup_wall_s']:.2f} s")
     print(f"  x_realtime {r['x_realtime']:.0f} (target ≥ {TARGET_X_REALTIME:.0f})")
     print(f"  per step: {r['total_step_us']:.1f} µs in all, ShieldPlant.step "
-          f"{r['plant_step_us']:.1f} µs, controller + recording {r['non_plant_step_us']:.1f} µs")
+          f"{r['plant_step_us']:.1f} µs (min {r['plant_step_min_us']:.1f}), "
+          f"controller + supervisor + recording {r['non_plant_step_us']:.1f} µs")
     if "profile_share" in r:
         split = ", ".join(f"{k} {v:.0%}" for k, v in r["profile_share"].items())
         print(f"  profiled run (cProfile inflates calls): {split}")

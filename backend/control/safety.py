@@ -180,6 +180,8 @@ _BOARD_FAULT_NAMES = {
     Fault.OVERRUN: "the control box fell behind",
 }
 _SENSOR_FAULT_MASK = (1 << N_SENSORS) - 1  # Fault bits 0–6: one per sensor
+# plain ints: IntFlag arithmetic costs microseconds a cycle in the 200 Hz loop
+_ESTOP, _DEADMAN, _CEILING = int(Status.ESTOP), int(Status.DEADMAN), int(Status.CEILING)
 _KNOWN_FAULT_MASK = int(_SENSOR_FAULT_MASK | Fault.SUPPLY | Fault.WATCHDOG | Fault.OVERRUN)
 
 # Caregiver messages, what happened then what to do; _trip() fills {joint}, {sensor}, {lim} and
@@ -322,11 +324,11 @@ class SafetySupervisor:
     def _check_board(self, out: list[Trip], frame: SensorFrame) -> None:
         """The board's own status and fault bits."""
         status, faults = frame.status, frame.faults
-        if status & Status.ESTOP:
+        if status & _ESTOP:
             self._trip(out, TripCode.BOARD_ESTOP, None, None, _MSG_ESTOP)
-        if status & Status.DEADMAN:
+        if status & _DEADMAN:
             self._trip(out, TripCode.BOARD_DEADMAN, None, None, _MSG_DEADMAN)
-        if status & Status.CEILING:
+        if status & _CEILING:
             self._trip(out, TripCode.BOARD_CEILING, None, None, _MSG_BOARD_CEILING)
         if not faults:
             return

@@ -127,6 +127,14 @@ class FitSequencer:
         self.t_fitted: float | None = None
         self.trims = 0
         self._sensor_f = [0.0] * N_SENSORS  #: low-passed force of every sensor (N)
+        sp = params.sequencer
+        # low-pass coefficients: the lock test (50 ms); contact and the soft limit (noise,
+        # 0.1–0.5 N rms, must not look like a touch or a press); the hold watch
+        self._alphas = (
+            DT_S / (0.05 + DT_S),
+            DT_S / (sp.contact_filter_s + DT_S),
+            DT_S / (sp.hold_filter_s + DT_S),
+        )
 
     # -- commands ---------------------------------------------------------------------------
     def start_fit(self, t_s: float, target_n: float | None = None) -> None:
@@ -180,19 +188,16 @@ class FitSequencer:
                 self._emit(t_s, "vented", None, "all joints released")
             return Actuation(VENT_VALVE_V, ALL_JOINTS_MASK)
         forces = self._joint_forces(frame)
-        sp = self.params.sequencer
-        a_lock = DT_S / (0.05 + DT_S)
-        # contact: noise (0.1–0.5 N rms) must not look like a touch, so the 3-sample test
-        # runs on a 15 ms low-pass of the feedback
-        a_contact = DT_S / (sp.contact_filter_s + DT_S)
-        a_hold = DT_S / (sp.hold_filter_s + DT_S)
+        a_lock, a_contact, a_hold = self._alphas
         # every sensor lightly low-passed (noise must not look like a press) for the soft limit
+        sensor_f = self._sensor_f
         for i, fi in enumerate(frame.force_n):
-            if math.isfinite(fi):
-                self._sensor_f[i] += a_contact * (fi - self._sensor_f[i])
+            if fi == fi:  # not NaN
+                sensor_f[i] += a_contact * (fi - sensor_f[i])
+        angles = frame.angle_deg
         for jc, f in zip(self.joints, forces, strict=True):
-            jc.angle = frame.angle_deg[jc.joint - 1]
-            if math.isfinite(f):
+            jc.angle = angles[jc.joint - 1]
+            if f == f:
                 jc.force_c += a_contact * (f - jc.force_c)
                 a = a_hold if jc.phase in (JointPhase.LOCKED, JointPhase.TRIM) else a_lock
                 jc.force_f += a * (f - jc.force_f)
@@ -226,7 +231,9 @@ class FitSequencer:
         the safety supervisor; this keeps a stiff body from reaching it.
         """
         sp = self.params.sequencer
-        peak = max(self._sensor_f[i] for i in JOINT_SENSORS[jc.joint - 1])
+        idx = JOINT_SENSORS[jc.joint - 1]
+        sf = self._sensor_f
+        peak = sf[idx[0]] if len(idx) == 1 else max(sf[idx[0]], sf[idx[1]])
         if not peak > sp.soft_limit_n:  # NaN: the supervisor handles it
             return
         limited = min(jc.cmd_deg, angle) - sp.soft_backoff_deg_s * DT_S
@@ -244,11 +251,18 @@ class FitSequencer:
             jc.limited = True
 
     # -- internals ----------------------------------------------------------------------------
-    def _joint_forces(self, frame: SensorFrame) -> list[float]:
+    @staticmethod
+    def _joint_forces(frame: SensorFrame) -> list[float]:
+        """Each joint's feedback: the minimum of its sensor pair (P4 alone); NaN stays NaN."""
+        f = frame.force_n
         out = []
         for idx in JOINT_SENSORS:
-            vals = [frame.force_n[i] for i in idx]
-            out.append(math.nan if any(v != v for v in vals) else min(vals))
+            if len(idx) == 2:
+                a, b = f[idx[0]], f[idx[1]]
+                # NaN compares false: min() would silently pick the other sensor
+                out.append(math.nan if a != a or b != b else (a if a < b else b))
+            else:
+                out.append(f[idx[0]])
         return out
 
     def _emit(self, t_s: float, kind: str, joint: int | None, msg: str) -> None:

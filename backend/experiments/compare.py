@@ -186,6 +186,7 @@ def run_task(task: FitTask) -> FitResult:
             task.settings.control_params(task.strategy),
             task.settings.plant_config(),
             hold_s=task.settings.hold_s,
+            record=task.trace,  # the full traces only when figures are drawn
         )
     except Exception as exc:  # a controller bug is reported with the run, not fatal
         print(

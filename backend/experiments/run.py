@@ -78,20 +78,26 @@ def run_fit(
     hold_s: float = 10.0,
     max_fit_s: float = 20.0,
     limits: SafetyLimits | None = None,
+    record: bool = True,
 ) -> FitRun:
-    """Fit all four joints (shield already raised), hold ``hold_s`` seconds, return the record."""
+    """Fit all four joints (shield already raised), hold ``hold_s`` seconds, return the record.
+
+    ``record=False`` keeps only time and the true forces (what the metrics need); the measured
+    forces, angles, commands and active joint of the returned record are then empty.
+    """
     cfg = plant_config or PlantConfig(start_raised=True)
     plant = ShieldPlant(patient, cfg)
     favic = params.strategy is Strategy.FAVIC
     fuzzy = shared_fuzzy(params.impedance.fuzzy_spec()) if favic else None
     seq = FitSequencer(params, expected_contact_deg(patient.bmi), fuzzy)
     n_max = int((max_fit_s + hold_s) / DT_S) + 1
-    t = np.zeros(n_max)
-    tf = np.zeros((n_max, 7))
-    mf = np.zeros((n_max, 7))
-    ang = np.zeros((n_max, 4))
-    cmd = np.zeros((n_max, 4))
-    act = np.zeros(n_max, dtype=np.int8)
+    # plain lists while running (a numpy row write per sample costs more than the plant)
+    t_l: list[float] = []
+    tf_l: list[list[float]] = []
+    mf_l: list[tuple[float, ...]] = []
+    ang_l: list[tuple[float, ...]] = []
+    cmd_l: list[list[float]] = []
+    act_l: list[int] = []
     supervisor = SafetySupervisor(limits or SafetyLimits())
     trips: list[dict[str, object]] = []
     frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
@@ -111,12 +117,13 @@ def run_fit(
                               "message": trip.message})
             seq.vent(now, new[0].message, new[0].joint)
         a = seq.update(frame, now)
-        t[n] = now
-        tf[n] = plant.true_force_n
-        mf[n] = frame.force_n
-        ang[n] = frame.angle_deg
-        cmd[n] = [jc.cmd_deg for jc in seq.joints]
-        act[n] = seq.active or 0
+        t_l.append(now)
+        tf_l.append(list(plant.true_force_n))
+        if record:
+            mf_l.append(frame.force_n)
+            ang_l.append(frame.angle_deg)
+            cmd_l.append([jc.cmd_deg for jc in seq.joints])
+            act_l.append(seq.active or 0)
         frame = plant.step(CommandFrame(a.valve_v, a.solenoid_mask, 0, False, (n + 1) & 0xFFFF))
         if seq.phase is Phase.HOLDING and hold_end is None:
             hold_end = now + hold_s
@@ -126,8 +133,12 @@ def run_fit(
             break
         if hold_end is not None and now >= hold_end:
             break
-    n += 1
-    t, tf, mf, ang, cmd, act = t[:n], tf[:n], mf[:n], ang[:n], cmd[:n], act[:n]
+    t = np.array(t_l)
+    tf = np.array(tf_l).reshape(-1, 7)
+    mf = np.array(mf_l, dtype=float).reshape(-1, 7)
+    ang = np.array(ang_l, dtype=float).reshape(-1, 4)
+    cmd = np.array(cmd_l, dtype=float).reshape(-1, 4)
+    act = np.array(act_l, dtype=np.int8)
     target = seq.target_n
     joints: list[JointMetrics] = []
     for jc in seq.joints:

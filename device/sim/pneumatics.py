@@ -30,11 +30,14 @@ LEAK_TAU_S = 600.0  #: a locked cylinder's pressure force decays this slowly (se
 
 def valve_opening(valve_v: float) -> float:
     """Commanded spool opening in [−1, 1] for a valve voltage, with the centre deadband."""
-    dv = min(max(valve_v, 0.0), 10.0) - 5.0
-    if abs(dv) <= VALVE_DEADBAND_V:
-        return 0.0
-    span = 5.0 - VALVE_DEADBAND_V
-    return (dv - math.copysign(VALVE_DEADBAND_V, dv)) / span
+    # comparisons rather than min/max/abs/copysign: called every sample, and builtins cost
+    dv = (0.0 if valve_v < 0.0 else (10.0 if valve_v > 10.0 else valve_v)) - 5.0
+    deadband = VALVE_DEADBAND_V
+    if dv > deadband:
+        return (dv - deadband) / (5.0 - deadband)
+    if dv < -deadband:
+        return (dv + deadband) / (5.0 - deadband)
+    return 0.0 if dv == dv else dv  # inside the deadband; NaN stays NaN
 
 
 class Cylinder:
@@ -65,13 +68,17 @@ class Cylinder:
     ) -> None:
         """Advance by ``dt_s`` under a flow velocity and a load (N) with its stiffness (N/mm)."""
         k_air = K_AIR_N_PER_MM
-        if not open_:
+        k_dt = k_air * dt_s  # the air spring's charge per mm/s of flow over the step
+        fp = self.force_p_n
+        if open_:
+            net = fp + k_dt * v_flow_mm_s - load_n
+        else:  # trapped air: no flow, and it leaks
             v_flow_mm_s = 0.0
             if dt_s != self._leak_dt or self.leak_tau_s != self._leak_tau:
                 self._leak_dt, self._leak_tau = dt_s, self.leak_tau_s
                 self._leak_a = math.exp(-dt_s / self.leak_tau_s)
-            self.force_p_n *= self._leak_a
-        net = self.force_p_n + k_air * dt_s * v_flow_mm_s - load_n
+            fp *= self._leak_a
+            net = fp - load_n
         # Coulomb friction opposes the net force; stiction holds a piston at rest
         if self.velocity_mm_s == 0.0 and -STATIC_N <= net <= STATIC_N:
             v = 0.0
@@ -89,5 +96,5 @@ class Cylinder:
         self.stroke_mm = s
         self.velocity_mm_s = v
         fmax = (supply_kpa if supply_kpa > 0.0 else 0.0) * PISTON_AREA_MM2 * 1e-3
-        fp = self.force_p_n + k_air * dt_s * (v_flow_mm_s - v)
+        fp += k_dt * (v_flow_mm_s - v)
         self.force_p_n = fmax if fp > fmax else (-fmax if fp < -fmax else fp)
