@@ -82,7 +82,7 @@ def plot_tracking(traces: Sequence[Trace], path: Path, title: str = "") -> Path:
 _BAR_PANELS = (
     ("overshoot_pct", "overshoot (%)", "(a) overshoot per joint"),
     ("rmse_n", "steady RMSE (N)", "(b) RMSE per joint, steady window"),
-    ("rmse_contact_n", "RMSE from contact (N)", "(b') RMSE per joint, contact to lock"),
+    ("rmse_contact_n", "RMSE from contact (N)", "(b') RMSE per joint, contact to end of hold"),
 )
 
 

@@ -7,8 +7,10 @@ sensor frame the board would report. It never sleeps: batch runs go as fast as t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,6 +57,44 @@ _LIFT_MOVING = int(Status.LIFT_MOVING)
 _ESTOP = int(Status.ESTOP)
 #: a keel's sensors as (sensor index, its tissue, contact angle in rad)
 _KeelSensors = tuple[tuple[int, Tissue, float], ...]
+
+
+def _fast_frame_constructor() -> Callable[..., SensorFrame]:
+    """``SensorFrame(raw, force_n, position_mm, angle_deg, supply_kpa, board_time_us, status,
+    faults, cmd_seq)``, about 0.6 µs faster — a twentieth of a plant step.
+
+    A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``, which
+    looks the name up every time; this sets the slots through their descriptors, giving the
+    same frozen object (tests/device/test_plant.py compares the two). If SensorFrame ever gains
+    a ``__post_init__`` or loses its slots, the class itself is used.
+    """
+    names = [f.name for f in dataclasses.fields(SensorFrame)]
+    if hasattr(SensorFrame, "__post_init__") or tuple(names) != SensorFrame.__slots__:
+        return SensorFrame
+    new = object.__new__
+    s_raw, s_force, s_pos, s_ang, s_sup, s_time, s_status, s_faults, s_seq = (
+        getattr(SensorFrame, n).__set__ for n in names
+    )
+
+    def make(raw: tuple[int, ...], force_n: tuple[float, ...], position_mm: tuple[float, ...],
+             angle_deg: tuple[float, ...], supply_kpa: float, board_time_us: int, status: int,
+             faults: int, cmd_seq: int) -> SensorFrame:
+        frame: SensorFrame = new(SensorFrame)
+        s_raw(frame, raw)
+        s_force(frame, force_n)
+        s_pos(frame, position_mm)
+        s_ang(frame, angle_deg)
+        s_sup(frame, supply_kpa)
+        s_time(frame, board_time_us)
+        s_status(frame, status)
+        s_faults(frame, faults)
+        s_seq(frame, cmd_seq)
+        return frame
+
+    return make
+
+
+_sensor_frame = _fast_frame_constructor()
 
 
 @dataclass(frozen=True, slots=True)
@@ -238,9 +278,7 @@ class ShieldPlant:
             status |= _LIFT_MOVING
         if self.estop:
             status |= _ESTOP
-        # positional (field order raw, force_n, position_mm, angle_deg, supply_kpa,
-        # board_time_us, status, faults, cmd_seq): a frozen dataclass's keyword call costs more
-        return SensorFrame(
+        return _sensor_frame(
             raw,
             force,
             tuple(strokes),

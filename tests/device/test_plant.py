@@ -96,6 +96,16 @@ def test_frame_fields() -> None:
             assert a == stroke_to_angle_deg(j, s)
 
 
+def test_frames_are_ordinary_frozen_sensor_frames() -> None:
+    # the plant builds its frames through the slots (see plant._fast_frame_constructor)
+    f = plant().step(scripted(0))
+    same = SensorFrame(*(getattr(f, fl.name) for fl in dataclasses.fields(SensorFrame)))
+    assert type(f) is SensorFrame
+    assert f == same and hash(f) == hash(same) and repr(f) == repr(same)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        f.status = 0  # type: ignore[misc]
+
+
 def test_noise_free_sensors_read_the_true_force_one_sample_late() -> None:
     p = plant(sensors=QUIET)
     prev = list(p.true_force_n)
