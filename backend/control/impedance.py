@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 from backend.control.fuzzy_fast import FastFuzzy
-from backend.control.params import ImpedanceParams, Strategy
+from backend.control.params import ImpedanceParams, Strategy, plain_copy
 
 
 class ImpedanceLaw:
@@ -53,7 +53,7 @@ class ImpedanceLaw:
         self, strategy: Strategy, params: ImpedanceParams, fuzzy: FastFuzzy | None = None
     ) -> None:
         self.strategy = strategy
-        self.p = params
+        self.p = plain_copy(params)
         self.adaptive = strategy in (Strategy.AVIC, Strategy.FAVIC, Strategy.AVIC_HIGH_B)
         self.fuzzy_on = strategy is Strategy.FAVIC
         if self.fuzzy_on and fuzzy is None:

@@ -7,10 +7,24 @@ paper's Nm/rad with a unit lever); forces in N, angles in deg unless named ``_ra
 from __future__ import annotations
 
 from enum import StrEnum
+from types import SimpleNamespace
+from typing import TypeVar, cast
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from backend.control.fuzzy_rules import FuzzySpec
+
+_M = TypeVar("_M", bound=BaseModel)
+
+
+def plain_copy(model: _M) -> _M:
+    """A plain-attribute copy of frozen settings for the 200 Hz path.
+
+    Reading a pydantic field costs ~30 ns against ~10 ns for a plain attribute, and the loop
+    reads dozens a sample. The copy has the same attribute names and values (nested models
+    stay pydantic); it is only ever read.
+    """
+    return cast(_M, SimpleNamespace(**{k: getattr(model, k) for k in type(model).model_fields}))
 
 
 class Strategy(StrEnum):

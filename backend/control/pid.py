@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from backend.control.params import PidParams
+from backend.control.params import PidParams, plain_copy
 
 
 class PositionPid:
@@ -15,7 +15,7 @@ class PositionPid:
     __slots__ = ("_integral", "_prev_err", "p")
 
     def __init__(self, params: PidParams) -> None:
-        self.p = params
+        self.p = plain_copy(params)
         self._integral = 0.0
         self._prev_err: float | None = None
 

@@ -26,7 +26,7 @@ from enum import StrEnum
 
 from backend.control.fuzzy_fast import FastFuzzy
 from backend.control.impedance import ImpedanceLaw
-from backend.control.params import ControlParams
+from backend.control.params import ControlParams, plain_copy
 from backend.control.pid import PositionPid
 from device.frames import JOINT_SENSORS, N_JOINTS, N_SENSORS, VALVE_CENTRE_V, SensorFrame
 from device.geometry import JOINT_RANGE_DEG, angle_to_stroke_mm, dangle_dstroke_rad_per_mm
@@ -113,6 +113,7 @@ class FitSequencer:
         fuzzy: FastFuzzy | None = None,
     ) -> None:
         self.params = params
+        self._sp = plain_copy(params.sequencer)
         if fuzzy is None and params.strategy.value == "favic":
             fuzzy = FastFuzzy(params.impedance.fuzzy_spec())
         self.joints = [JointCtl(j + 1, params, fuzzy) for j in range(N_JOINTS)]
@@ -195,8 +196,11 @@ class FitSequencer:
             if fi == fi:  # not NaN
                 sensor_f[i] += a_contact * (fi - sensor_f[i])
         angles = frame.angle_deg
-        for jc, f in zip(self.joints, forces, strict=True):
-            jc.angle = angles[jc.joint - 1]
+        # indexed, not zip(strict=True): that keyword alone doubles the loop's cost on 3.11
+        for j in range(N_JOINTS):
+            jc = self.joints[j]
+            f = forces[j]
+            jc.angle = angles[j]
             if f == f:
                 jc.force_c += a_contact * (f - jc.force_c)
                 a = a_hold if jc.phase in (JointPhase.LOCKED, JointPhase.TRIM) else a_lock
@@ -230,7 +234,7 @@ class FitSequencer:
         correction follows, so the law resumes from there. The hard ceiling (8 N) stays with
         the safety supervisor; this keeps a stiff body from reaching it.
         """
-        sp = self.params.sequencer
+        sp = self._sp
         idx = JOINT_SENSORS[jc.joint - 1]
         sf = self._sensor_f
         peak = sf[idx[0]] if len(idx) == 1 else max(sf[idx[0]], sf[idx[1]])
@@ -281,7 +285,7 @@ class FitSequencer:
         self._emit(t_s, "joint_started", joint, f"joint {joint} moving toward the body")
 
     def _advance(self, jc: JointCtl, f: float, angle: float, t_s: float) -> None:
-        sp = self.params.sequencer
+        sp = self._sp
         rng = JOINT_RANGE_DEG[jc.joint - 1]
         ph = jc.phase
         if ph in (JointPhase.APPROACH, JointPhase.SEARCH):
@@ -368,7 +372,7 @@ class FitSequencer:
         jc.phase = JointPhase.REGULATE
         jc.t_contact = t_s
         jc.t_phase = t_s
-        sp = self.params.sequencer
+        sp = self._sp
         if not came_from_search or (sp.reanchor_frac > 0.0 and not jc.law.adaptive):
             # anchor the reference at the measured contact angle (x̂_e, eq. 3), moved
             # ``reanchor_frac`` of the way from where the search reference stands; the
@@ -404,7 +408,7 @@ class FitSequencer:
             self._emit(t_s, "fitted", None, "all four joints fitted; holding")
 
     def _maybe_trim(self, t_s: float) -> None:
-        sp = self.params.sequencer
+        sp = self._sp
         worst: JointCtl | None = None
         worst_dev = sp.hold_band_n
         for jc in self.joints:

@@ -601,8 +601,8 @@ def format_paper_table(summary: dict[str, dict[str, Any]]) -> list[str]:
             + f"{_fmt(paper_figure('experiment', s, 'rmse_n'), 3):>8}"
         )
     lines.append(
-        "  rmse_n: steady window (from the first 0.2 s within +-2 % of the target to the lock, at least 1 s; "
-        "'-': never held that band); contact: first contact to the end of the hold"
+        "  rmse_n: steady window (from the first 0.2 s within +-2 % of the target to the lock, "
+        "at least 1 s; '-': never held that band); contact: first contact to the end of the hold"
     )
     if "favic" in summary:
         lines.append("  * paper's FAVIC simulation RMSE " + PAPER_NOTES["simulation.favic.rmse_n"])

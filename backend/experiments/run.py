@@ -99,6 +99,7 @@ def run_fit(
     cmd_l: list[list[float]] = []
     act_l: list[int] = []
     supervisor = SafetySupervisor(limits or SafetyLimits())
+    cycle = CycleInput(None)
     trips: list[dict[str, object]] = []
     frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
     seq.start_fit(plant.t_s)
@@ -106,10 +107,11 @@ def run_fit(
     hold_end: float | None = None
     for n in range(n_max):
         now = plant.t_s
-        moving = seq.active if seq.phase in (Phase.FITTING, Phase.HOLDING) else None
-        new = supervisor.check(
-            CycleInput(frame, moving_joint=moving, fitting=seq.phase is Phase.FITTING)
-        )
+        # one CycleInput, refilled each cycle: building a dataclass per sample costs a µs
+        cycle.frame = frame
+        cycle.moving_joint = seq.active if seq.phase in (Phase.FITTING, Phase.HOLDING) else None
+        cycle.fitting = seq.phase is Phase.FITTING
+        new = supervisor.check(cycle)
         if new:
             # the supervisor is independent of the controller: any trip vents the shield
             for trip in new:

@@ -235,6 +235,22 @@ class ShieldPlant:
                 u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
                 angle = rng_deg * (_LIN * u + _QUAD * u * u)
                 theta = angle * _DEG2RAD
+                open_ = open_flags[j]
+                if not open_ and cyl.velocity_mm_s == 0.0 and cyl.force_p_n != 0.0:
+                    # locked and held by stiction (most of a hold): the last sample's tissue
+                    # forces tell the load well enough to know it stays held (the margin is
+                    # far above what breathing changes in 5 ms); skip the full step
+                    prev = 0.0
+                    for _i, tis, _c in keel_sensors:
+                        prev += tis.force_n
+                    lever_j = lever * (rng_deg * (_LIN + _QUAD2 * u) / STROKE_MM * _DEG2RAD)
+                    if cyl.hold_stuck(h, prev * lever_j):
+                        angles[j] = angle
+                        strokes[j] = s0
+                        for i, tis, contact in keel_sensors:
+                            d = lever * (theta - contact) + surf
+                            true_f[i] = tis.step(d) if (d > 0.0 or tis.f_el > 0.0) else 0.0
+                        continue
                 # the tissue's load on the cylinder and its stiffness, through the lever
                 load = 0.0
                 k_load = 0.0
@@ -247,7 +263,6 @@ class ShieldPlant:
                         f, k = tis.preview(d)  # force_at(d), tangent_n_per_mm(d)
                         load += f * lever_j
                         k_load += k * lever_j * lever_j
-                open_ = open_flags[j]
                 if open_ or load > 0.0 or cyl.velocity_mm_s != 0.0 or cyl.force_p_n != 0.0:
                     cyl.step(h, v_flow if open_ else 0.0, load, k_load, supply, open_)
                     if cyl.stroke_mm != s0:

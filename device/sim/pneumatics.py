@@ -25,6 +25,10 @@ K_AIR_N_PER_MM = 6.0  #: trapped-air stiffness γ·p·A²/V at mid stroke, both 
 VISCOUS_N_S_PER_MM = 0.3  #: seal friction: free-space lag c / K_AIR = 50 ms
 COULOMB_N = 0.03
 STATIC_N = 0.05
+STICK_SPEED_MM_S = 0.005  #: below this speed stiction can catch the piston
+#: a held piston whose net force stays within this (0.8 of the stiction: breathing moves the
+#: load by ~0.001 N a sample) needs no full step
+STUCK_MARGIN_N = 0.8 * STATIC_N
 LEAK_TAU_S = 600.0  #: a locked cylinder's pressure force decays this slowly (seal leak)
 
 
@@ -57,6 +61,25 @@ class Cylinder:
         self._leak_dt = self._leak_tau = math.nan
         self._leak_a = 1.0
 
+    def hold_stuck(self, dt_s: float, load_n: float) -> bool:
+        """Fast path for a locked piston held by stiction: only the leak acts.
+
+        Returns False (and changes nothing) unless the solenoid-closed piston is at rest and
+        the net force stays well inside the stiction band, so that ``step`` would leave it
+        where it is; the caller then runs the full ``step``.
+        """
+        if self.velocity_mm_s != 0.0:
+            return False
+        if dt_s != self._leak_dt or self.leak_tau_s != self._leak_tau:
+            self._leak_dt, self._leak_tau = dt_s, self.leak_tau_s
+            self._leak_a = math.exp(-dt_s / self.leak_tau_s)
+        fp = self.force_p_n * self._leak_a
+        net = fp - load_n
+        if -STUCK_MARGIN_N <= net <= STUCK_MARGIN_N:
+            self.force_p_n = fp
+            return True
+        return False
+
     def step(
         self,
         dt_s: float,
@@ -69,18 +92,23 @@ class Cylinder:
         """Advance by ``dt_s`` under a flow velocity and a load (N) with its stiffness (N/mm)."""
         k_air = K_AIR_N_PER_MM
         k_dt = k_air * dt_s  # the air spring's charge per mm/s of flow over the step
+        fmax = (supply_kpa if supply_kpa > 0.0 else 0.0) * PISTON_AREA_MM2 * 1e-3
         fp = self.force_p_n
         if open_:
-            net = fp + k_dt * v_flow_mm_s - load_n
+            # the flow charges the chamber, but never beyond what the supply can give
+            fp += k_dt * v_flow_mm_s
+            fp = fmax if fp > fmax else (-fmax if fp < -fmax else fp)
         else:  # trapped air: no flow, and it leaks
-            v_flow_mm_s = 0.0
             if dt_s != self._leak_dt or self.leak_tau_s != self._leak_tau:
                 self._leak_dt, self._leak_tau = dt_s, self.leak_tau_s
                 self._leak_a = math.exp(-dt_s / self.leak_tau_s)
             fp *= self._leak_a
-            net = fp - load_n
+        net = fp - load_n
         # Coulomb friction opposes the net force; stiction holds a piston at rest
-        if self.velocity_mm_s == 0.0 and -STATIC_N <= net <= STATIC_N:
+        v0 = self.velocity_mm_s
+        # a piston slower than STICK_SPEED is caught by stiction (the backward-Euler velocity
+        # only decays toward zero, it would otherwise creep for ever)
+        if -STICK_SPEED_MM_S <= v0 <= STICK_SPEED_MM_S and -STATIC_N <= net <= STATIC_N:
             v = 0.0
         elif net > COULOMB_N:
             v = (net - COULOMB_N) / (VISCOUS_N_S_PER_MM + (k_air + load_stiffness_n_per_mm) * dt_s)
@@ -95,6 +123,5 @@ class Cylinder:
             v = (s - s0) / dt_s
         self.stroke_mm = s
         self.velocity_mm_s = v
-        fmax = (supply_kpa if supply_kpa > 0.0 else 0.0) * PISTON_AREA_MM2 * 1e-3
-        fp += k_dt * (v_flow_mm_s - v)
+        fp -= k_dt * v  # the piston's motion expands (or compresses) the trapped air
         self.force_p_n = fmax if fp > fmax else (-fmax if fp < -fmax else fp)

@@ -62,6 +62,10 @@ class Tissue:
         f_new = (
             self.scale * (K1_N_PER_MM * d_mm + K2_N_PER_MM2 * d_mm * d_mm) if d_mm > 0.0 else 0.0
         )
+        if f_new == 0.0 and self.f_el == 0.0:
+            # released tissue recovers (taken as instant: the plant stops stepping a sensor
+            # out of contact, and a frozen memory would under-read the next touch)
+            self._h1 = self._h2 = self._h3 = 0.0
         df = f_new - self.f_el
         h1 = self._h1 = self._h1 * self._a1 + self._b1 * df
         h2 = self._h2 = self._h2 * self._a2 + self._b2 * df
