@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 
 from backend.control.fuzzy_fast import FastFuzzy, mamdani_exact  # noqa: E402
 from backend.control.fuzzy_reference import build_simulation, reference_eval  # noqa: E402
-from backend.control.fuzzy_rules import FuzzySpec  # noqa: E402
+from backend.control.params import ControlParams  # noqa: E402
 
 TARGET_SPEEDUP = 1000.0
 TARGET_ERR_FRAC = 0.01
@@ -34,7 +34,7 @@ def run(
     sk_calls: int = 200, fast_calls: int = 100_000, seed: int = 12345, grid: int = 121
 ) -> dict[str, Any]:
     """Time both evaluators on the same seeded inputs; return the figures as a dict."""
-    spec = FuzzySpec()
+    spec = ControlParams().impedance.fuzzy_spec()  # the spec the loop runs
     rng = np.random.default_rng(seed)
     xs = [float(v) for v in rng.uniform(-spec.df_max_n, spec.df_max_n, fast_calls)]
     ys = [float(v) for v in rng.uniform(-spec.dfc_max_n_s, spec.dfc_max_n_s, fast_calls)]

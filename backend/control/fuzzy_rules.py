@@ -5,15 +5,15 @@ numbers from here. The paper (eq. 6–7, Table 1) fixes only the structure — t
 outputs, seven Gaussian grades, weighted-average defuzzification, output limits b_l = 30 and
 k_l = 50 — and the two principles of the rules. The choices it leaves open are made here:
 
-* δ_f = f_e − f_d ∈ [−6, +6] N: with the 6 N target and a pump that cannot press harder than
-  ~12 N, the measured force lies in [0, 12] N, so the error lies in [−6, +6] N.
-* δ_fc = dδ_f/dt ∈ [−60, +60] N/s: a full-universe change of the error in 0.1 s (20 samples at
-  200 Hz); faster rates occur only at impact and saturate on the edge grades.
+* δ_f = f_e − f_d ∈ [−4, +4] N: the fuzzy loop matters in the last newtons before the target;
+  the whole approach from 0 N reads as NB.
+* δ_fc = dδ_f/dt ∈ [−120, +120] N/s: contact against stiff tissue raises the force at
+  50–150 N/s; sensor noise (~10 N/s after the rate filter) stays inside Z.
 * Δb_f ∈ [−b_l, +b_l] and Δk_f ∈ [−k_l, +k_l] with b_l = 30, k_l = 50 (Table 1).
 * Seven Gaussian grades NB…PB evenly spaced over each universe (centres at the edges and every
-  1/6 of the range), sigma = ``width_frac`` × spacing = 0.5 × spacing: neighbours cross at
-  exp(−0.5) ≈ 0.61 of their peak, so inside the universes the nearest grade of each input fires
-  at ≥ 0.61 and the rule base never goes silent.
+  1/6 of the range), sigma = ``width_frac`` × spacing = 0.4 × spacing: neighbours cross at
+  exp(−0.78) ≈ 0.46 of their peak, so inside the universes the nearest grade of each input fires
+  at ≥ 0.46 and the rule base never goes silent. These defaults equal ImpedanceParams'.
 * The rule table (i, j = grade indices −3…+3 of δ_f and δ_fc; ΔB, ΔK the output grades) is
   written out below and explained in docs/CONTROL.md. It keeps both of the paper's principles in
   every same-sign cell — too much force and rising (i, j > 0): larger b, smaller k; too little
@@ -47,15 +47,15 @@ class FuzzySpec:
     ``GRADES`` as Gaussians evenly spaced over its universe with sigma = ``width_frac`` × spacing.
     """
 
-    df_max_n: float = 6.0
+    df_max_n: float = 4.0
     """Half-range of the δ_f universe [−df_max_n, +df_max_n] (N)."""
-    dfc_max_n_s: float = 60.0
+    dfc_max_n_s: float = 120.0
     """Half-range of the δ_fc universe (N/s)."""
     b_limit: float = 30.0
     """b_l of Table 1: Δb_f ∈ [−b_l, +b_l] (damping units, N·s/rad)."""
     k_limit: float = 50.0
     """k_l of Table 1: Δk_f ∈ [−k_l, +k_l] (stiffness units, N/rad)."""
-    width_frac: float = 0.5
+    width_frac: float = 0.4
     """Gaussian sigma as a fraction of the spacing between neighbouring grade centres."""
     output_points: int = 201
     """Samples of each output universe (defuzzification resolution)."""
@@ -83,11 +83,6 @@ class FuzzySpec:
     def sigma(self, half_range: float) -> float:
         """Gaussian sigma on a universe of the given half-range (width_frac × spacing)."""
         return self.width_frac * half_range / 3.0
-
-
-def sat(index: int) -> int:
-    """Clip a grade index to −3…+3."""
-    return max(-3, min(3, index))
 
 
 # Rows: δ_f grade NB…PB; columns: δ_fc grade NB…PB. Checked against the paper's principles by

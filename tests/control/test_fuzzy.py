@@ -85,7 +85,7 @@ def test_rules_markdown() -> None:
     md = rules_markdown()
     assert md.count("| **") == 14
     assert "| **PB** | " + " | ".join(DELTA_B_TABLE[6]) + " |" in md  # ΔB row δ_f = PB
-    assert "[−6, +6]" in md and "[−60, +60]" in md and "[−30, +30]" in md and "[−50, +50]" in md
+    assert "[−4, +4]" in md and "[−120, +120]" in md and "[−30, +30]" in md and "[−50, +50]" in md
 
 
 def test_spec_validation() -> None:
@@ -94,7 +94,7 @@ def test_spec_validation() -> None:
     with pytest.raises(ValueError):
         FuzzySpec(output_points=2)
     assert SPEC.centres(6.0) == (-6.0, -4.0, -2.0, 0.0, 2.0, 4.0, 6.0)
-    assert SPEC.sigma(60.0) == pytest.approx(10.0)
+    assert SPEC.sigma(60.0) == pytest.approx(60.0 / 3 * SPEC.width_frac)
 
 
 # ------------------------------------------------------ vs scikit-fuzzy (≤ 400 compute() calls)
