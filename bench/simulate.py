@@ -1,9 +1,10 @@
 """Benchmark one simulated fit: 4-joint FAVIC fit plus a 10 s hold, controller and plant together.
 
 Run: ``.venv/bin/python bench/simulate.py [--patient ID] [--repeats N] [--hold-s S] [--profile]``.
-Times ``backend.experiments.run.run_fit`` (sequencer, FAVIC, software plant and the per-sample
-recording) on one Table-2 patient, N times; reports the median wall time, the simulated time
-and ``x_realtime`` = simulated ÷ wall (target ≥ 200). Then replays the run's own commands into
+Times ``backend.experiments.run.run_fit`` (sequencer, FAVIC, the safety supervisor, the software
+plant, and the recording the metrics need — time and true forces; ``record=False``, as the
+comparison runs when it draws no figures) on one Table-2 patient, N times; reports the median
+wall time, the simulated time and ``x_realtime`` = simulated ÷ wall (target ≥ 200). Then replays the run's own commands into
 a fresh plant to time ``ShieldPlant.step`` alone (``plant_step_us``). With ``--profile``, or when
 the target is missed, one run is profiled and its time split into plant, controller and
 recording. Prints readable lines, then one JSON object as the last line.
@@ -147,12 +148,14 @@ def run(patient_id: str = "person1", repeats: int = 7, hold_s: float = 10.0,
     patient = get_patient(patient_id)
     params = ControlParams()
     t = time.perf_counter()
-    first = run_mod.run_fit(patient, params, hold_s=hold_s)  # warm-up: builds the fuzzy table
+    # warm-up builds the fuzzy table; record=False: the fit as the loop runs it, keeping only
+    # time and true forces (the metrics), not the full traces compare --plot draws
+    first = run_mod.run_fit(patient, params, hold_s=hold_s, record=False)
     warmup_s = time.perf_counter() - t
     walls: list[float] = []
     for _ in range(repeats):
         t = time.perf_counter()
-        r = run_mod.run_fit(patient, params, hold_s=hold_s)
+        r = run_mod.run_fit(patient, params, hold_s=hold_s, record=False)
         walls.append(time.perf_counter() - t)
     steps = len(r.t_s)
     sim_s = steps * DT_S

@@ -63,12 +63,16 @@ class JointPhase(StrEnum):
     STOWED = "stowed"
 
 
-@dataclass(slots=True)
+@dataclass(frozen=True, slots=True)
 class Actuation:
     """What the sequencer asks of the valve and the solenoids this sample."""
 
     valve_v: float
     solenoid_mask: int
+
+
+#: valve centred, every cylinder locked: what the sequencer asks while no joint is driven
+IDLE_ACTUATION = Actuation(VALVE_CENTRE_V, 0)
 
 
 @dataclass(slots=True)
@@ -209,7 +213,7 @@ class FitSequencer:
             if self.phase is Phase.HOLDING:
                 self._maybe_trim(t_s)
             if self.active is None:
-                return Actuation(VALVE_CENTRE_V, 0)
+                return IDLE_ACTUATION
         jc = self.joints[self.active - 1]
         f = forces[jc.joint - 1]
         if not math.isfinite(f):
@@ -219,7 +223,7 @@ class FitSequencer:
         stroke = frame.position_mm[jc.joint - 1]
         self._advance(jc, f, angle, t_s)
         if self.active is None or self.joints[self.active - 1] is not jc:
-            return Actuation(VALVE_CENTRE_V, 0)
+            return IDLE_ACTUATION
         self._limit_force(jc, frame, angle)
         s_ref = angle_to_stroke_mm(jc.joint, jc.cmd_deg)
         valve = VALVE_CENTRE_V + jc.pid.update(s_ref - stroke, DT_S)
