@@ -4,10 +4,11 @@ Run: ``.venv/bin/python bench/simulate.py [--patient ID] [--repeats N] [--hold-s
 Times ``backend.experiments.run.run_fit`` (sequencer, FAVIC, the safety supervisor, the software
 plant, and the recording the metrics need — time and true forces; ``record=False``, as the
 comparison runs when it draws no figures) on one Table-2 patient, N times; reports the median
-wall time, the simulated time and ``x_realtime`` = simulated ÷ wall (target ≥ 200). Then replays the run's own commands into
-a fresh plant to time ``ShieldPlant.step`` alone (``plant_step_us``). With ``--profile``, or when
-the target is missed, one run is profiled and its time split into plant, controller and
-recording. Prints readable lines, then one JSON object as the last line.
+wall time, the simulated time and ``x_realtime`` = simulated ÷ wall (target ≥ 200). Then
+replays the run's own commands into a fresh plant to time ``ShieldPlant.step`` alone
+(``plant_step_us``). With ``--profile``, or when the target is missed, one run is profiled and
+its time split into plant, controller and recording. Prints readable lines, then one JSON
+object as the last line.
 """
 
 from __future__ import annotations
