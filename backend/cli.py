@@ -1,4 +1,5 @@
-"""The ``shieldcare`` command line: ``compare`` (the paper reproduced) and ``sweep`` (robustness).
+"""The ``shieldcare`` command line: ``compare`` (the paper reproduced), ``sweep`` (robustness) and
+``emulator`` (the software plant served as a board on a pseudo-terminal).
 
 ``main(argv)`` returns the exit code: 0 done, 1 a run raised (reported, the rest completed),
 2 bad arguments or input (one line on stderr, no traceback). Subcommands import their heavy
@@ -205,7 +206,75 @@ def build_parser() -> argparse.ArgumentParser:
         help="axes: one axis at a time plus the worst corners (default); full: product",
     )
     sw.set_defaults(handler=_cmd_sweep)
+    _add_emulator(sub)
     return parser
+
+
+def _add_emulator(sub: Any) -> None:
+    emu = sub.add_parser(
+        "emulator",
+        help="serve the software plant as the shield's board on a pseudo-terminal",
+        description="Serve the software plant behind the board's wire protocol on a "
+        "pseudo-terminal: prints its device path (/dev/pts/N) on the first line, then runs until "
+        "SIGINT/SIGTERM. Point the service at it with --board serial --serial-port /dev/pts/N. "
+        "See docs/DEVICE.md.",
+    )
+    emu.add_argument(
+        "--patient", default="person1", metavar="ID", help="virtual patient (default person1)"
+    )
+    emu.add_argument(
+        "--seed",
+        type=number(0, 2**32 - 1, integer=True),
+        default=0,
+        metavar="N",
+        help="plant seed (default 0)",
+    )
+    pace = emu.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--realtime",
+        dest="fast",
+        action="store_false",
+        help="a board cycle every 5 ms on absolute deadlines (default)",
+    )
+    pace.add_argument(
+        "--fast",
+        dest="fast",
+        action="store_true",
+        help="a board cycle per host command, or every 5 ms without one (as fast as the host)",
+    )
+    emu.add_argument(
+        "--speed",
+        type=number(0.0, 100.0, lo_open=True),
+        default=1.0,
+        metavar="X",
+        help="with --realtime, the pace as a multiple of real time (default 1)",
+    )
+    emu.add_argument(
+        "--protocol-version",
+        type=number(0, 255, integer=True),
+        default=None,
+        metavar="N",
+        help="protocol version to announce (default: this one; another makes hosts refuse it)",
+    )
+    emu.add_argument(
+        "--link", metavar="PATH", help="keep a symlink at PATH pointing at the current pty"
+    )
+    emu.add_argument(
+        "--control",
+        metavar="PATH",
+        help="UNIX socket for fault injection (device/emulator_control.py lists the commands)",
+    )
+    emu.add_argument(
+        "--start-raised", action="store_true", help="start with the shield raised"
+    )
+    emu.add_argument(
+        "--force-ceiling",
+        type=number(0.0, 10.0, "N", lo_open=True),
+        default=9.0,
+        metavar="N",
+        help="the board's own force ceiling (default 9, at most 10)",
+    )
+    emu.set_defaults(handler=_cmd_emulator)
 
 
 # -- handlers -------------------------------------------------------------------------------
@@ -288,6 +357,32 @@ def _cmd_sweep(args: argparse.Namespace, prog: str) -> int:
     )
     print(c.dumps_json(report.to_document()) if args.json else s.format_sweep(report))
     return 1 if report.errors else 0
+
+
+def _cmd_emulator(args: argparse.Namespace, prog: str) -> int:
+    from device.board_logic import BoardLogicConfig
+    from device.emulator import Emulator, EmulatorConfig
+    from device.emulator_control import serve
+    from device.messages import PROTOCOL_VERSION
+
+    config = EmulatorConfig(
+        patient_id=args.patient,
+        seed=args.seed,
+        speed=None if args.fast else args.speed,
+        protocol_version=PROTOCOL_VERSION if args.protocol_version is None
+        else args.protocol_version,
+        link_path=args.link,
+        start_raised=args.start_raised,
+        logic=BoardLogicConfig(force_ceiling_n=args.force_ceiling),
+    )
+    try:
+        emulator = Emulator(config)
+    except KeyError as exc:  # unknown patient
+        return _fail(prog, str(exc.args[0]))
+    try:
+        return serve(emulator, args.control)
+    except OSError as exc:  # no pty, or the --link / --control path is unusable
+        return _fail(prog, str(exc))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

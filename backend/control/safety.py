@@ -67,7 +67,8 @@ class SafetyLimits:
     """The supervisor's limits (forces N, pressures kPa, speeds per s, cycles of ``dt_s``)."""
 
     ceiling_n: float = 8.0
-    ceiling_samples: int = 2  #: consecutive frames above the ceiling that make a trip
+    ceiling_samples: int = 2  #: consecutive frames above the trip level that make a trip
+    ceiling_margin_n: float = 0.5  #: trip at ceiling − margin, so the force never passes it
     target_min_n: float = 3.0
     target_max_n: float = 8.0
     contact_threshold_n: float = 0.15
@@ -90,6 +91,9 @@ class SafetyLimits:
             0.0 < c <= hard, f"force ceiling must be above 0 and at most {hard:g} N, got {c:g} N"
         )
         _require(0.0 < lo < hi <= c, f"target range {lo:g}–{hi:g} N must lie within 0–{c:g} N")
+        m = self.ceiling_margin_n
+        _require(0.0 <= m <= 2.0, f"ceiling margin must be within 0–2 N, got {m:g} N")
+        _require(self.ceiling_samples >= 1, "ceiling_samples must be at least 1")
         thr = self.contact_threshold_n
         _require(0.0 < thr < lo, f"contact threshold must be in 0–{lo:g} N, got {thr:g} N")
         for name in ("stale_cycles", "stuck_cycles", "overrun_streak"):
@@ -346,7 +350,9 @@ class SafetySupervisor:
     def _check_sensors(self, out: list[Trip], frame: SensorFrame, moving: int | None) -> None:
         """Per sensor: invalid value, force ceiling, stuck raw count."""
         lim = self.limits
-        ceiling = lim.ceiling_n
+        # trip early enough that the force is released before it reaches the ceiling: a press
+        # takes two frames to confirm plus the valve's reaction, while it may still be rising
+        ceiling = lim.ceiling_n - lim.ceiling_margin_n
         stuck = lim.stuck_cycles
         last_raw, same_raw, stuck_angle = self._last_raw, self._same_raw, self._stuck_angle
         over = self._over_ceiling

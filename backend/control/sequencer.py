@@ -36,6 +36,7 @@ RETRACTED_MM = 0.5  #: a stroke below this counts as fully retracted
 VENT_VALVE_V = 0.0  #: valve fully open toward retraction
 ALL_JOINTS_MASK = (1 << N_JOINTS) - 1
 VENTED_DEG = 0.3  #: every joint below this angle: venting is complete
+VENT_FIRST_UNTIL_N = 1.0  #: the tripped joint vents alone until its sensors read below this
 
 
 class Phase(StrEnum):
@@ -131,6 +132,7 @@ class FitSequencer:
         self.t_fit_start: float | None = None
         self.t_fitted: float | None = None
         self.trims = 0
+        self._vent_joint: int | None = None
         self._sensor_f = [0.0] * N_SENSORS  #: low-passed force of every sensor (N)
         sp = params.sequencer
         # low-pass coefficients: the lock test (50 ms); contact and the soft limit (noise,
@@ -177,6 +179,7 @@ class FitSequencer:
         if self.phase is not Phase.VENTING:
             self.abort_reason = reason
             self._emit(t_s, "venting", joint, reason)
+            self._vent_joint = joint
         self.phase = Phase.VENTING
         self.active = None
         for jc in self.joints:
@@ -191,6 +194,14 @@ class FitSequencer:
                     jc.phase = JointPhase.STOWED
                 self.phase = Phase.RETRACTED
                 self._emit(t_s, "vented", None, "all joints released")
+            vj = self._vent_joint
+            if vj is not None:
+                # the joint that tripped first, alone: the one valve's whole flow releases it
+                # four times faster than shared; then every joint together
+                idx = JOINT_SENSORS[vj - 1]
+                if max(frame.force_n[i] for i in idx) > VENT_FIRST_UNTIL_N:
+                    return Actuation(VENT_VALVE_V, 1 << (vj - 1))
+                self._vent_joint = None
             return Actuation(VENT_VALVE_V, ALL_JOINTS_MASK)
         forces = self._joint_forces(frame)
         a_lock, a_contact, a_hold = self._alphas

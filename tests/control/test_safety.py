@@ -81,7 +81,7 @@ def desc(trip: Trip) -> tuple[TripCode, int | None, int | None, TripAction]:
 def feed() -> Feed:
     # one frame above the ceiling trips here, so each rule is seen in one step; the default
     # two-frame persistence has its own tests below
-    return Feed(SafetyLimits(ceiling_samples=1))
+    return Feed(SafetyLimits(ceiling_samples=1, ceiling_margin_n=0.0))
 
 
 def test_sensor_joint_map_and_normal_frames_never_trip(feed: Feed) -> None:
@@ -144,18 +144,30 @@ def test_force_ceiling_trips_and_vents_the_joint(feed: Feed) -> None:
 
 def test_force_at_ceiling_does_not_trip_and_the_configured_limit_is_used(feed: Feed) -> None:
     assert feed.step(forces=(8.0,) * 7) == []
-    feed = Feed(SafetyLimits(ceiling_n=7.0, target_max_n=7.0, ceiling_samples=1))
+    feed = Feed(
+        SafetyLimits(ceiling_n=7.0, target_max_n=7.0, ceiling_samples=1, ceiling_margin_n=0.0)
+    )
     assert feed.step(forces=(7.0,) * 7) == []
     assert codes(feed.step(forces=(7.0,) * 6 + (7.1,))) == [TripCode.FORCE_CEILING]
 
 
 def test_one_noisy_sample_above_the_ceiling_does_not_trip_but_two_do() -> None:
-    feed = Feed()  # default: two frames in a row
+    feed = Feed(SafetyLimits(ceiling_margin_n=0.0))  # default: two frames in a row
     assert feed.step(forces=(6, 6, 6, 8.3, 6, 6, 6)) == []
     assert feed.step(forces=(6,) * 7) == []  # the spike is gone: the count restarts
     assert feed.step(forces=(6, 6, 6, 8.3, 6, 6, 6)) == []
     (trip,) = feed.step(forces=(6, 6, 6, 8.1, 6, 6, 6))
     assert desc(trip) == (TripCode.FORCE_CEILING, 2, 3, VENT)
+
+
+def test_the_trip_comes_a_margin_below_the_ceiling() -> None:
+    # a press still rising when it is confirmed must be released before it reaches 8 N
+    feed = Feed()  # defaults: ceiling 8 N, margin 0.5 N, two frames
+    assert feed.step(forces=(6, 6, 6, 7.5, 6, 6, 6)) == []
+    assert feed.step(forces=(6, 6, 6, 7.5, 6, 6, 6)) == []  # at the trip level: not above it
+    assert feed.step(forces=(6, 6, 6, 7.6, 6, 6, 6)) == []
+    (trip,) = feed.step(forces=(6, 6, 6, 7.7, 6, 6, 6))
+    assert trip.code is TripCode.FORCE_CEILING and "limit 8 N" in trip.message
 
 
 # --- stale data ----------------------------------------------------------------------------------
@@ -407,7 +419,7 @@ def test_frozen_board_clock_stays_stale_across_reset(feed: Feed) -> None:
 
 
 def test_every_message_tells_the_caregiver_what_to_do() -> None:
-    trips = Feed(SafetyLimits(ceiling_samples=1)).step(
+    trips = Feed(SafetyLimits(ceiling_samples=1, ceiling_margin_n=0.0)).step(
         forces=(9.0, math.nan, 6, 6, 6, 6, 6),
         supply_kpa=10.0,
         status=int(Status.ESTOP | Status.DEADMAN | Status.CEILING),
