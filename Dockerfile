@@ -37,7 +37,7 @@ EXPOSE 8000
 
 # HEALTHCHECK: later, when the service has a health endpoint (issue 4). The image has no curl:
 #   HEALTHCHECK --interval=10s --timeout=3s --start-period=20s CMD ["python", "-c", \
-#     "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=2)"]
+#     "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/v1/health', timeout=2)"]
 
 # Until the service exists (issue 4) the image runs the paper's comparison and exits. Then this
 # one line becomes the service, listening on all the container's interfaces, e.g.:
