@@ -16,6 +16,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from backend.control.safety import SafetyLimits
+
 PROG = "shieldcare"
 
 
@@ -32,6 +34,9 @@ def _fail(prog: str, message: str) -> int:
 
 
 # -- argument types -------------------------------------------------------------------------
+_LIMITS = SafetyLimits()  # the targets a caregiver may choose (backend/control/safety.py)
+
+
 def number(
     lo: float, hi: float, unit: str = "", *, integer: bool = False, lo_open: bool = False
 ) -> Callable[[str], Any]:
@@ -98,10 +103,11 @@ def _add_run_arguments(p: argparse.ArgumentParser, default_strategies: str) -> N
     )
     p.add_argument(
         "--target",
-        type=number(3.0, 8.0, "N"),
+        type=number(_LIMITS.target_min_n, _LIMITS.target_max_n, "N"),
         default=None,
         metavar="N",
-        help="target contact force, 3-8 N (default 6)",
+        help=f"target contact force, {_LIMITS.target_min_n:g}-{_LIMITS.target_max_n:g} N "
+        "(default 6; the safety layer's range)",
     )
     p.add_argument(
         "--hold-s",

@@ -87,6 +87,12 @@ class CommandFrame:
     ack_faults: bool = False
 
 
+#: every joint's solenoid bit: all cylinders connected to the valve
+ALL_JOINTS_MASK = (1 << N_JOINTS) - 1
+
+
 def safe_command(seq: int, estop: bool = False) -> CommandFrame:
-    """The command of the safe state: valve centred, every cylinder locked, lift held."""
-    return CommandFrame(VALVE_CENTRE_V, 0, 0, estop, seq & 0xFFFF)
+    """The command of the safe state (DESIGN.md §5): release force — the valve fully toward
+    retraction with every cylinder open to it, lift held. Never valve centred with the
+    cylinders locked: that would hold a pressing shield where it is."""
+    return CommandFrame(VALVE_MIN_V, ALL_JOINTS_MASK, 0, estop, seq & 0xFFFF)

@@ -87,6 +87,8 @@ class SequencerParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    #: the target force (N) on each joint's feedback; the upper bound is the safety layer's
+    #: target_max_n (6.5 N with the 8 N ceiling: see backend/control/safety.py)
     target_n: float = Field(6.0, ge=3.0, le=8.0)
     contact_threshold_n: float = Field(0.15, gt=0, le=2.0)
     contact_samples: int = Field(3, ge=1, le=20)
@@ -101,6 +103,10 @@ class SequencerParams(BaseModel):
     #: the fast approach stops this far short of the expected contact angle (deg)
     search_margin_deg: float = Field(1.2, ge=0, le=20)
     seed_phi_k: bool = True
+    #: a searching joint lagging its command by more than this (deg) for ``blocked_s`` while
+    #: no sensor reads contact is pressing on something unseen: vent (a sensor fault)
+    blocked_lag_deg: float = Field(0.4, gt=0, le=5)
+    blocked_s: float = Field(0.05, gt=0, le=2)
     reanchor_frac: float = Field(1.0, ge=0, le=1)
     reanchor_offset_deg: float = Field(0.0, ge=-5, le=5)
     lock_band_frac: float = Field(0.02, gt=0, le=0.2)
@@ -115,6 +121,8 @@ class SequencerParams(BaseModel):
     trim_band_n: float = Field(0.025, gt=0, le=1)
     trim_dwell_s: float = Field(0.1, ge=0, le=5)
     trim_timeout_s: float = Field(1.5, gt=0, le=30)
+    #: re-trims of one joint in a row that time out before the fit is given up (vented)
+    max_trim_failures: int = Field(3, ge=1, le=100)
     hold_filter_s: float = Field(0.11, gt=0, le=5)
     #: soft force limit on every sensor of the moving joint (N), under the 8 N hard ceiling
     soft_limit_n: float = Field(7.3, ge=3.0, le=8.0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from backend.control.params import PidParams, plain_copy
 
 
@@ -25,7 +27,13 @@ class PositionPid:
         self._prev_err = None
 
     def update(self, err_mm: float, dt_s: float) -> float:
-        """One step: returns the voltage offset (V), within ±out_limit_v."""
+        """One step: returns the voltage offset (V), within ±out_limit_v.
+
+        A non-finite error (a NaN position) gives 0 V and leaves the state untouched: one bad
+        sample must not poison the integral for good; the supervisor trips on it.
+        """
+        if not math.isfinite(err_mm):
+            return 0.0
         p = self.p
         derr = 0.0 if self._prev_err is None else (err_mm - self._prev_err) / dt_s
         self._prev_err = err_mm

@@ -70,7 +70,9 @@ class SafetyLimits:
     ceiling_samples: int = 2  #: consecutive frames above the trip level that make a trip
     ceiling_margin_n: float = 0.5  #: trip at ceiling − margin, so the force never passes it
     target_min_n: float = 3.0
-    target_max_n: float = 8.0
+    #: the highest target that can be held: the tighter sensor of a pair runs up to ~1 N above
+    #: the pair's minimum (the feedback), and the trip comes at ceiling − margin (7.5 N)
+    target_max_n: float = 6.5
     contact_threshold_n: float = 0.15
     stale_cycles: int = 3
     stuck_cycles: int = 100
@@ -207,7 +209,7 @@ _MSG_BOARD_CEILING = "The control box measured too much force and released the s
 _MSG_BOARD_SENSOR = "The control box reports a fault on {sensor}. {vent} {again}"
 _MSG_BOARD_FAULT = "The control box reports: {faults}. {vent} {again}"
 _MSG_INVALID = "{sensor} gives no valid reading{why}. {vent} Check its connection, then reset."
-_MSG_BAD_ANGLE = "The angle reading of joint {joint} is invalid. {vent} {again}"
+_MSG_BAD_ANGLE = "The position or angle reading of joint {joint} is invalid. {vent} {again}"
 _MSG_CEILING = (
     "Joint {joint} pressed too hard ({value:.1f} N, limit {lim.ceiling_n:g} N). {vent} {check}"
 )
@@ -313,9 +315,13 @@ class SafetySupervisor:
             len(frame.raw) != N_SENSORS
             or len(frame.force_n) != N_SENSORS
             or len(frame.angle_deg) != N_JOINTS
+            or len(frame.position_mm) != N_JOINTS
         ):
             self._trip(out, TripCode.SENSOR_INVALID, None, None, _MSG_MALFORMED)
             return out
+        for j, stroke in enumerate(frame.position_mm):
+            if not math.isfinite(stroke):  # the inner loop would run on a NaN position
+                self._trip(out, TripCode.SENSOR_INVALID, j + 1, None, _MSG_BAD_ANGLE)
         self._check_board(out, frame)
         self._check_sensors(out, frame, moving)
         self._check_joints(out, frame, inp)

@@ -36,7 +36,7 @@ RETRACTED_MM = 0.5  #: a stroke below this counts as fully retracted
 VENT_VALVE_V = 0.0  #: valve fully open toward retraction
 ALL_JOINTS_MASK = (1 << N_JOINTS) - 1
 VENTED_DEG = 0.3  #: every joint below this angle: venting is complete
-VENT_FIRST_UNTIL_N = 1.0  #: the tripped joint vents alone until its sensors read below this
+VENT_FIRST_S = 0.15  #: the tripped joint vents alone for this long (or until it is released)
 
 
 class Phase(StrEnum):
@@ -106,6 +106,8 @@ class JointCtl:
         self.t_phase = 0.0
         self.angle = 0.0  #: last measured angle (deg)
         self.limited = False  #: the soft force limit has acted on this joint
+        self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
+        self.trim_failures = 0  #: re-trims in a row that timed out
 
 
 class FitSequencer:
@@ -133,6 +135,7 @@ class FitSequencer:
         self.t_fitted: float | None = None
         self.trims = 0
         self._vent_joint: int | None = None
+        self._vent_started = 0.0
         self._sensor_f = [0.0] * N_SENSORS  #: low-passed force of every sensor (N)
         sp = params.sequencer
         # low-pass coefficients: the lock test (50 ms); contact and the soft limit (noise,
@@ -145,7 +148,13 @@ class FitSequencer:
 
     # -- commands ---------------------------------------------------------------------------
     def start_fit(self, t_s: float, target_n: float | None = None) -> None:
-        """Begin fitting joint 1 (the target has been validated by the safety layer)."""
+        """Begin fitting joint 1 (the target has been validated by the safety layer).
+
+        Refused (ValueError, nothing changes) while venting: the safe state ends only when the
+        shield has released and a person has reset the fault.
+        """
+        if self.phase is Phase.VENTING:
+            raise ValueError("the shield is venting after a fault: wait, then reset")
         if target_n is not None:
             self.target_n = target_n
         self.phase = Phase.FITTING
@@ -154,7 +163,10 @@ class FitSequencer:
         self._begin_joint(1, t_s, None)
 
     def start_retract(self, t_s: float) -> None:
-        """Retract joints 4 → 1 from wherever they are."""
+        """Retract joints 4 → 1 from wherever they are (nothing to do while venting: that
+        already releases every joint, faster)."""
+        if self.phase is Phase.VENTING:
+            return
         self.phase = Phase.RETRACTING
         for jc in self.joints:
             if jc.phase is not JointPhase.STOWED:
@@ -164,7 +176,9 @@ class FitSequencer:
         self._next_retract(t_s, None)
 
     def abort(self, t_s: float, reason: str, joint: int | None = None) -> None:
-        """Stop fitting, say why, and retract."""
+        """Stop fitting (or holding), say why, and retract; nothing to abort otherwise."""
+        if self.phase not in (Phase.FITTING, Phase.HOLDING):
+            return
         self.abort_reason = reason
         self._emit(t_s, "fit_aborted", joint, reason)
         self.start_retract(t_s)
@@ -180,6 +194,7 @@ class FitSequencer:
             self.abort_reason = reason
             self._emit(t_s, "venting", joint, reason)
             self._vent_joint = joint
+            self._vent_started = t_s
         self.phase = Phase.VENTING
         self.active = None
         for jc in self.joints:
@@ -197,9 +212,12 @@ class FitSequencer:
             vj = self._vent_joint
             if vj is not None:
                 # the joint that tripped first, alone: the one valve's whole flow releases it
-                # four times faster than shared; then every joint together
-                idx = JOINT_SENSORS[vj - 1]
-                if max(frame.force_n[i] for i in idx) > VENT_FIRST_UNTIL_N:
+                # four times faster than shared; then every joint together. Ended by time or
+                # angle, never by its force reading alone (that sensor may be the fault)
+                if (
+                    t_s - self._vent_started < VENT_FIRST_S
+                    and frame.angle_deg[vj - 1] > VENTED_DEG
+                ):
                     return Actuation(VENT_VALVE_V, 1 << (vj - 1))
                 self._vent_joint = None
             return Actuation(VENT_VALVE_V, ALL_JOINTS_MASK)
@@ -329,6 +347,21 @@ class FitSequencer:
                 jc.ref_deg = min(jc.ref_deg + sp.search_speed_deg_s * DT_S, rng)
                 e = jc.law.update(f, self.target_n, DT_S)
                 jc.cmd_deg = min(max(jc.ref_deg - math.degrees(e), 0.0), rng)
+                # in free space the joint follows the creeping command closely; one held back
+                # while its sensors read nothing is pressing on something they do not see
+                if jc.cmd_deg - angle > sp.blocked_lag_deg:
+                    jc.blocked_n += 1
+                    if jc.blocked_n * DT_S >= sp.blocked_s:
+                        self.vent(
+                            t_s,
+                            f"joint {jc.joint} is held back but its pressure sensors read no "
+                            "force: a sensor may be faulty. The shield is releasing; check the "
+                            "sensors, then reset.",
+                            jc.joint,
+                        )
+                        return
+                else:
+                    jc.blocked_n = 0
                 if jc.ref_deg >= rng - 1e-9 or (jc.cmd_deg >= rng - 1e-9 and angle >= rng - 0.3):
                     self.abort(
                         t_s,
@@ -357,7 +390,25 @@ class FitSequencer:
                 jc.band_since = None
             if t_s - jc.t_phase >= timeout:
                 acceptable = sp.accept_min_n <= jc.force_f <= sp.accept_max_n
-                if ph is JointPhase.TRIM or acceptable:
+                if ph is JointPhase.TRIM:
+                    # locked again where it is; a joint that keeps failing is not held
+                    jc.trim_failures += 1
+                    self._emit(
+                        t_s, "retrim_failed", jc.joint,
+                        f"joint {jc.joint} could not be re-trimmed ({jc.force_f:.2f} N)",
+                    )
+                    if jc.trim_failures >= sp.max_trim_failures:
+                        self.vent(
+                            t_s,
+                            f"joint {jc.joint} cannot hold its force ({jc.force_f:.2f} N after "
+                            f"{jc.trim_failures} re-trims): the shield is releasing. Check the "
+                            "patient's position and the air supply, then reset.",
+                            jc.joint,
+                        )
+                        return
+                    self._lock(jc, t_s, retrimmed=False)
+                    return
+                if acceptable:
                     # a law with a steady error (CIC) settles off target: lock it there if
                     # that is still inside the acceptance band, and say so
                     if ph is JointPhase.REGULATE:
@@ -404,13 +455,15 @@ class FitSequencer:
         jc.band_since = None
         self._emit(t_s, "contact", jc.joint, f"joint {jc.joint} touched the body at {angle:.1f}°")
 
-    def _lock(self, jc: JointCtl, t_s: float) -> None:
+    def _lock(self, jc: JointCtl, t_s: float, retrimmed: bool = True) -> None:
         was_trim = jc.phase is JointPhase.TRIM
         jc.phase = JointPhase.LOCKED
         jc.t_locked = t_s if not was_trim else jc.t_locked
         self.active = None
         if was_trim:
-            self._emit(t_s, "joint_retrimmed", jc.joint, f"joint {jc.joint} re-trimmed")
+            if retrimmed:
+                jc.trim_failures = 0
+                self._emit(t_s, "joint_retrimmed", jc.joint, f"joint {jc.joint} re-trimmed")
             return
         self._emit(t_s, "joint_fitted", jc.joint, f"joint {jc.joint} fitted at {jc.force_f:.2f} N")
         if jc.joint < N_JOINTS:

@@ -203,7 +203,9 @@ class ShieldPlant:
         if cmd.estop:
             self.estop = True
         if self.estop:
-            mask, u_cmd = 0, 0.0
+            # E-STOP on the board releases force (DESIGN.md §5): every cylinder to the valve,
+            # the valve fully toward retraction — never a locked, pressing shield
+            mask, u_cmd = 0xF, -1.0
         else:
             mask, u_cmd = cmd.solenoid_mask & 0xF, valve_opening(cmd.valve_v)
         self.spool = u_cmd + (self.spool - u_cmd) * self._spool_a

@@ -32,3 +32,11 @@ def test_derivative_acts_on_error_change():
     assert abs(pid.update(0.01, 0.01) - 1.0) < 1e-9
     pid.reset()
     assert pid.update(1.0, 0.01) == 0.0
+
+
+def test_a_nan_position_does_not_poison_the_integral():
+    pid = PositionPid(PidParams(ki=1.0))
+    pid.update(0.2, 0.005)
+    assert pid.update(float("nan"), 0.005) == 0.0
+    out = pid.update(0.2, 0.005)
+    assert out == out and abs(out) < 5.0  # finite again at once

@@ -94,7 +94,7 @@ def test_sensor_joint_map_and_normal_frames_never_trip(feed: Feed) -> None:
 # --- limits and target ---------------------------------------------------------------------------
 def test_default_limits() -> None:
     lim = SafetyLimits()
-    assert (lim.ceiling_n, lim.target_min_n, lim.target_max_n) == (8.0, 3.0, 8.0)
+    assert (lim.ceiling_n, lim.target_min_n, lim.target_max_n) == (8.0, 3.0, 6.5)
     assert (lim.stale_cycles, lim.stuck_cycles, lim.overrun_streak) == (3, 100, 5)
     assert (lim.supply_min_kpa, lim.supply_max_kpa, lim.dt_s) == (80.0, 140.0, 0.005)
     assert SafetyLimits(ceiling_n=HARD_MAX_CEILING_N).ceiling_n == 10.0
@@ -109,7 +109,7 @@ def test_ceiling_out_of_bounds_refused(ceiling: float) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"ceiling_n": 7.0}, "target range"),  # the 8 N maximum target would always trip
+        ({"ceiling_n": 6.0}, "target range"),  # the 6.5 N maximum target would always trip
         ({"stale_cycles": 0}, "stale_cycles"),
         ({"supply_min_kpa": 150.0}, "supply range"),
         ({"dt_s": 0.0}, "dt_s"),
@@ -121,17 +121,21 @@ def test_inconsistent_limits_refused(kwargs: dict[str, float], match: str) -> No
 
 
 def test_target_inside_band_accepted_outside_refused_in_plain_words() -> None:
-    assert [validate_target_force(f) for f in (3.0, 6.0, 8.0)] == [3.0, 6.0, 8.0]
+    assert [validate_target_force(f) for f in (3.0, 6.0, 6.5)] == [3.0, 6.0, 6.5]
     with pytest.raises(ValueError) as err:
         validate_target_force(9.5)
-    assert str(err.value) == "target force must be between 3 and 8 N, got 9.5 N"
-    with pytest.raises(ValueError, match=r"between 3 and 8 N, got 2\.9 N"):
+    assert str(err.value) == "target force must be between 3 and 6.5 N, got 9.5 N"
+    with pytest.raises(ValueError, match=r"between 3 and 6\.5 N, got 7 N"):
+        validate_target_force(7.0)  # inside the comfortable band, but cannot be held under 8 N
+    with pytest.raises(ValueError, match=r"between 3 and 6\.5 N, got 2\.9 N"):
         validate_target_force(2.9)
+    wide = SafetyLimits(target_max_n=8.0)  # a site may widen it, up to the ceiling
+    assert validate_target_force(8.0, wide) == 8.0
 
 
 @pytest.mark.parametrize("force", [math.nan, math.inf, -math.inf])
 def test_target_not_a_number_refused(force: float) -> None:
-    with pytest.raises(ValueError, match="target force must be a number between 3 and 8 N"):
+    with pytest.raises(ValueError, match=r"target force must be a number between 3 and 6\.5 N"):
         validate_target_force(force)
 
 
@@ -433,3 +437,14 @@ def test_every_message_tells_the_caregiver_what_to_do() -> None:
 def test_bad_moving_joint_refused(feed: Feed) -> None:
     with pytest.raises(ValueError, match="moving_joint"):
         feed.step(moving=5)
+
+
+def test_a_nan_cylinder_position_trips_invalid() -> None:
+    feed = Feed()
+    frame = feed.frame()
+    bad = SensorFrame(
+        frame.raw, frame.force_n, (10.0, math.nan, 10.0, 10.0), frame.angle_deg,
+        frame.supply_kpa, frame.board_time_us, 0, 0, 0,
+    )  # fmt: skip
+    trips = feed.sup.check(CycleInput(bad))
+    assert [t.code for t in trips] == [TripCode.SENSOR_INVALID] and trips[0].joint == 2

@@ -105,3 +105,46 @@ def test_cic_settles_off_target_and_is_locked_in_the_comfort_band():
     assert seq.phase is Phase.HOLDING
     for j in range(1, 5):
         assert 3.0 <= plant.joint_true_force_n(j) <= 8.0
+
+
+def test_commands_during_venting_do_not_leave_the_safe_state():
+    plant, seq = _new()
+    seq.start_fit(0.0)
+    _drive(plant, seq, 2.0)
+    seq.vent(plant.t_s, "test trip", 1)
+    with pytest.raises(ValueError, match="venting"):
+        seq.start_fit(plant.t_s)
+    seq.start_retract(plant.t_s)  # already releasing: nothing changes
+    seq.abort(plant.t_s, "again")
+    assert seq.phase is Phase.VENTING and seq.abort_reason == "test trip"
+    _drive(plant, seq, 5.0, until=lambda s: s.phase is Phase.RETRACTED)
+    assert seq.phase is Phase.RETRACTED
+    assert max(plant.true_force_n) == 0.0
+
+
+def test_abort_when_nothing_is_fitting_changes_nothing():
+    plant, seq = _new()
+    seq.abort(0.0, "nothing to abort")
+    assert seq.phase is Phase.IDLE and seq.abort_reason is None
+
+
+def test_venting_releases_every_joint_even_if_the_tripped_sensor_reads_high():
+    plant, seq = _new()
+    seq.start_fit(0.0)
+    _drive(plant, seq, 20.0, until=lambda s: s.phase is Phase.HOLDING)
+    plant.inject_sensor_fault(2, "stuck")  # joint 2's P2,1 frozen at ~6 N
+    seq.vent(plant.t_s, "joint 2 sensor stuck", 2)
+    _drive(plant, seq, 5.0, until=lambda s: s.phase is Phase.RETRACTED)
+    assert seq.phase is Phase.RETRACTED
+    assert max(plant.true_force_n) == 0.0  # joints 1, 3 and 4 released too
+
+
+def test_a_sensor_stuck_at_zero_on_the_single_p4_is_caught_by_the_joint_lagging():
+    # P4 has no partner: with it frozen at 0 N only the joint's lag behind its command shows
+    # that it presses on something. Caught, but late: see docs/CONTROL.md (open hazard)
+    plant, seq = _new("person3")
+    plant.inject_sensor_fault(6, "stuck")
+    seq.start_fit(0.0)
+    _drive(plant, seq, 25.0, until=lambda s: s.phase in (Phase.VENTING, Phase.RETRACTED))
+    assert seq.phase is Phase.VENTING
+    assert "joint 4 is held back" in (seq.abort_reason or "")
