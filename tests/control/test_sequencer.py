@@ -123,7 +123,7 @@ def test_commands_during_venting_do_not_leave_the_safe_state():
 
 
 def test_abort_when_nothing_is_fitting_changes_nothing():
-    plant, seq = _new()
+    _plant, seq = _new()
     seq.abort(0.0, "nothing to abort")
     assert seq.phase is Phase.IDLE and seq.abort_reason is None
 
