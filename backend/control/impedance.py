@@ -30,7 +30,6 @@ class ImpedanceLaw:
     """One joint's impedance filter; ``update`` returns the correction e (rad)."""
 
     __slots__ = (
-        "_alpha",
         "_force_f",
         "_fuzzy",
         "_lam_acc",
@@ -59,7 +58,6 @@ class ImpedanceLaw:
         if self.fuzzy_on and fuzzy is None:
             fuzzy = FastFuzzy(params.fuzzy_spec())
         self._fuzzy = fuzzy
-        self._alpha = 0.0
         self.integrate = False
         self.reset(0.0, 0.0)
 
@@ -83,7 +81,8 @@ class ImpedanceLaw:
         if not math.isfinite(force_n):
             # no information this sample: hold the correction; the safety supervisor acts
             return self.e_rad
-        # measurement noise (0.1–0.5 N rms) would otherwise move the joint: a light low-pass
+        # an optional low-pass on the measured force (force_filter_s, off by default: its lag
+        # costs more overshoot than the noise it removes)
         if self._force_f is None or p.force_filter_s <= 0.0:
             self._force_f = force_n
         else:

@@ -93,7 +93,7 @@ class SequencerParams(BaseModel):
     contact_threshold_n: float = Field(0.15, gt=0, le=2.0)
     contact_samples: int = Field(3, ge=1, le=20)
     contact_filter_s: float = Field(0.028, ge=0, le=0.2)
-    #: fast approach, as cylinder stroke speed (the valve gives ~60 mm/s at most)
+    #: fast approach, as cylinder stroke speed (the valve gives ~80 mm/s at most)
     fast_speed_mm_s: float = Field(60.0, gt=0, le=60)
     #: the fast approach slows to 5 mm/s + this × the remaining stroke (mm) near its end
     approach_decel_per_s: float = Field(15.0, gt=0, le=100)

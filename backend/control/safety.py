@@ -211,7 +211,8 @@ _MSG_BOARD_FAULT = "The control box reports: {faults}. {vent} {again}"
 _MSG_INVALID = "{sensor} gives no valid reading{why}. {vent} Check its connection, then reset."
 _MSG_BAD_ANGLE = "The position or angle reading of joint {joint} is invalid. {vent} {again}"
 _MSG_CEILING = (
-    "Joint {joint} pressed too hard ({value:.1f} N, limit {lim.ceiling_n:g} N). {vent} {check}"
+    "Joint {joint} pressed too hard ({value:.1f} N, close to the {lim.ceiling_n:g} N limit). "
+    "{vent} {check}"
 )
 _MSG_STUCK = "{sensor} shows a frozen reading while the joint moves. {vent} {again}"
 _MSG_RATE = "Force on joint {joint} rose too fast ({value:.0f} N/s). {vent} {check}"

@@ -1,12 +1,17 @@
 """The fitting sequencer: joints 1 → 4 to the target force, supervised hold, retraction.
 
-Per joint (DESIGN.md §1, §2): APPROACH (position mode, fast, to ``search_margin_frac`` short of
-the expected contact angle) → SEARCH (position mode, slow, until contact: the feedback force —
-the minimum of the joint's sensor pair, P4 alone for joint 4 — above the contact threshold for
-``contact_samples`` samples) → REGULATE (the impedance law of the chosen strategy, with the
-reference re-anchored at the measured contact angle) → LOCKED once the low-passed force has
-stayed within ±``lock_band_frac`` of the target for ``lock_dwell_s``. A joint whose reference
-reaches the end of its range without contact aborts the fit ("no contact").
+Per joint (DESIGN.md §1, §2; docs/CONTROL.md §2): APPROACH (position mode, fast, to
+``search_margin_deg`` short of the expected contact angle) → SEARCH (the impedance law in free
+space, its reference creeping on at ``search_speed_deg_s``, no adaptation; the command, reference
+plus correction, moves at ~4–6°/s) until contact: the feedback force — the minimum of the
+joint's sensor pair, P4 alone for joint 4 — above the contact threshold for ``contact_samples``
+samples → REGULATE (the impedance law with adaptation; for CIC the reference re-anchored at the
+measured contact angle, for AVIC/FAVIC φ_k seeded with it) → LOCKED once the low-passed force
+has stayed within ±``lock_band_frac`` of the target (leaving it only beyond
+``band_stay_factor`` × that band) for ``lock_dwell_s``. A joint whose reference reaches the end
+of its range without contact aborts the fit ("no contact"); one held back in SEARCH while its
+sensors read nothing vents (a sensor fault). A soft force limit holds any joint back above
+``soft_limit_n``; ``vent()`` is the safe state after a safety trip.
 
 HOLD: one proportional valve feeds all cylinders, so a locked joint cannot be regulated while
 another moves. The sequencer watches every locked joint's low-passed force and, when one leaves
@@ -48,7 +53,6 @@ class Phase(StrEnum):
     RETRACTING = "retracting"
     RETRACTED = "retracted"
     VENTING = "venting"  #: safe state after a safety trip: every cylinder open, valve retracting
-    ABORTED = "aborted"
 
 
 class JointPhase(StrEnum):
@@ -124,7 +128,7 @@ class FitSequencer:
         if fuzzy is None and params.strategy.value == "favic":
             fuzzy = FastFuzzy(params.impedance.fuzzy_spec())
         self.joints = [JointCtl(j + 1, params, fuzzy) for j in range(N_JOINTS)]
-        # without a prior fit, expect contact at half range and search from a quarter
+        # without a prior fit of this patient, expect contact at half of each joint's range
         self.expected_deg = tuple(expected_contact_deg or (r * 0.5 for r in JOINT_RANGE_DEG))
         self.target_n = params.sequencer.target_n
         self.phase = Phase.IDLE
@@ -136,6 +140,7 @@ class FitSequencer:
         self.trims = 0
         self._vent_joint: int | None = None
         self._vent_started = 0.0
+        self._t_s = 0.0  #: the time of the sample being processed (s)
         self._sensor_f = [0.0] * N_SENSORS  #: low-passed force of every sensor (N)
         sp = params.sequencer
         # low-pass coefficients: the lock test (50 ms); contact and the soft limit (noise,
@@ -203,6 +208,7 @@ class FitSequencer:
     # -- the 200 Hz step ----------------------------------------------------------------------
     def update(self, frame: SensorFrame, t_s: float) -> Actuation:
         """One sample: read the frame, advance the active joint, return the actuation."""
+        self._t_s = t_s
         if self.phase is Phase.VENTING:
             if max(frame.angle_deg) <= VENTED_DEG:
                 for jc in self.joints:
@@ -281,7 +287,7 @@ class FitSequencer:
             jc.cmd_deg = max(limited, 0.0)
             if not jc.limited:
                 self._emit(
-                    frame.board_time_us * 1e-6, "force_limited", jc.joint,
+                    self._t_s, "force_limited", jc.joint,
                     f"joint {jc.joint} held back at {peak:.1f} N "
                     f"(soft limit {sp.soft_limit_n:g} N)",
                 )
@@ -492,14 +498,13 @@ class FitSequencer:
         worst.t_phase = t_s
         worst.band_since = None
         worst.pid.reset()
-        worst.ref_deg = worst.cmd_deg = self._last_angle(worst)
+        # from the measured state, never an old setpoint
+        worst.ref_deg = worst.cmd_deg = worst.angle
         worst.law.reset(0.0, 0.0)
         worst.law.integrate = True
         self.active = worst.joint
         self.trims += 1
 
-    def _last_angle(self, jc: JointCtl) -> float:
-        return jc.angle
 
     def _next_retract(self, t_s: float, done: int | None) -> None:
         order = [j for j in range(N_JOINTS, 0, -1) if done is None or j < done]

@@ -129,7 +129,7 @@ def run_fit(
         frame = plant.step(CommandFrame(a.valve_v, a.solenoid_mask, 0, False, (n + 1) & 0xFFFF))
         if seq.phase is Phase.HOLDING and hold_end is None:
             hold_end = now + hold_s
-        if seq.phase in (Phase.RETRACTING, Phase.RETRACTED, Phase.ABORTED) and not trips:
+        if seq.phase in (Phase.RETRACTING, Phase.RETRACTED) and not trips:
             break
         if trips and seq.phase is Phase.RETRACTED:
             break

@@ -143,7 +143,7 @@ def test_target_not_a_number_refused(force: float) -> None:
 def test_force_ceiling_trips_and_vents_the_joint(feed: Feed) -> None:
     (trip,) = feed.step(forces=(6, 6, 6, 8.2, 6, 6, 6))  # P2,2 → joint 2
     assert desc(trip) == (TripCode.FORCE_CEILING, 2, 3, VENT)
-    assert "Joint 2 pressed too hard (8.2 N, limit 8 N)" in trip.message
+    assert "Joint 2 pressed too hard (8.2 N, close to the 8 N limit)" in trip.message
 
 
 def test_force_at_ceiling_does_not_trip_and_the_configured_limit_is_used(feed: Feed) -> None:
@@ -171,7 +171,7 @@ def test_the_trip_comes_a_margin_below_the_ceiling() -> None:
     assert feed.step(forces=(6, 6, 6, 7.5, 6, 6, 6)) == []  # at the trip level: not above it
     assert feed.step(forces=(6, 6, 6, 7.6, 6, 6, 6)) == []
     (trip,) = feed.step(forces=(6, 6, 6, 7.7, 6, 6, 6))
-    assert trip.code is TripCode.FORCE_CEILING and "limit 8 N" in trip.message
+    assert trip.code is TripCode.FORCE_CEILING and "8 N limit" in trip.message
 
 
 # --- stale data ----------------------------------------------------------------------------------
