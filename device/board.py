@@ -8,9 +8,9 @@ The contract (docs/DEVICE.md):
 
 * ``connect()`` once; ``read_latest()`` and ``write()`` once per 5 ms control cycle; ``close()``.
 * ``read_latest()`` never blocks: the newest sensor frame since the previous call, else None.
-* Control is off after ``connect()`` and after every link loss (``link.needs_ack``): the board
+* Control is off after ``connect()`` and after every link loss (``link.needs_ack``): the Board
   sends the safe *vent* command in place of the loop's until ``acknowledge()`` — a person's
-  acknowledgement — has been confirmed by the board. The board never resumes control by itself.
+  acknowledgement — has been confirmed by the board. It never resumes control by itself.
 * ``link.link_losses`` grows by one on every link loss: the loop latches FAULT when it does.
 """
 
@@ -144,8 +144,8 @@ class Board(Protocol):
         ...
 
     @property
-    def identity(self) -> BoardInfo:
-        """Who the board is; BoardError before connect()."""
+    def identity(self) -> BoardInfo | None:
+        """Who the board is; None until connect() succeeded."""
         ...
 
     @property

@@ -12,7 +12,7 @@ One board cycle::
     notices = logic.take_notices()         # FAULT reports to send (rising edges)
 
 The safe state releases force: every solenoid open and the valve driven to retract, lift held —
-never a frozen, pressing joint (so not ``device.frames.safe_command``, which locks).
+never a frozen, pressing joint (never valve centred with the cylinders locked).
 """
 
 from __future__ import annotations
@@ -22,7 +22,15 @@ from collections import deque
 from dataclasses import dataclass, replace
 
 from device.calibration import RAW_MAX_VALID
-from device.frames import N_JOINTS, N_SENSORS, SENSOR_NAMES, CommandFrame, Fault, SensorFrame, Status
+from device.frames import (
+    N_JOINTS,
+    N_SENSORS,
+    SENSOR_NAMES,
+    CommandFrame,
+    Fault,
+    SensorFrame,
+    Status,
+)
 from device.messages import AckResult, FaultCode
 
 DEADMAN_US = 50_000  #: no valid command for this long → safe state, DEADMAN latched
@@ -91,11 +99,10 @@ class BoardLogic:
     def on_command(self, cmd: CommandFrame, now_us: int) -> tuple[AckResult, ...]:
         """Take one valid COMMAND (PROTOCOL.md §8 steps 1–5); the ACK results it earns."""
         acks: list[AckResult] = []
-        if cmd.estop:
-            if not self.latched & Status.ESTOP:  # rising edge only: the host repeats ESTOP
-                self.latched |= int(Status.ESTOP)
-                acks.append(AckResult.OK)
-                self._notify(FaultCode.ESTOP, "E-STOP latched")
+        if cmd.estop and not self.latched & Status.ESTOP:  # rising edge: the host repeats it
+            self.latched |= int(Status.ESTOP)
+            acks.append(AckResult.OK)
+            self._notify(FaultCode.ESTOP, "E-STOP latched")
         if cmd.ack_faults:
             before = self.latched
             self.latched &= ~int(Status.DEADMAN)

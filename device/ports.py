@@ -1,5 +1,7 @@
-"""Finding the board's serial port: a path named directly, a /dev/serial/by-id/ link, USB VID:PID
-or USB serial number (serial.tools.list_ports), with errors that list what was found."""
+"""Finding the board's serial port by path, /dev/serial/by-id/ link, USB VID:PID or serial number.
+
+Matching uses serial.tools.list_ports; every error lists the ports and by-id links found.
+"""
 
 from __future__ import annotations
 
@@ -29,7 +31,9 @@ def parse_vid_pid(text: str) -> tuple[int, int]:
             raise ValueError
         vid, pid = (int(p, 16) for p in parts)
     except ValueError:
-        raise ValueError(f"USB VID:PID must be two hex numbers like 0483:5740, got {text!r}") from None
+        raise ValueError(
+            f"USB VID:PID must be two hex numbers like 0483:5740, got {text!r}"
+        ) from None
     return vid, pid
 
 

@@ -25,6 +25,7 @@ from device.codec import (
 )
 from device.framing import (
     CRC_CHECK,
+    ESC_BYTE,
     FLAG_BYTE,
     HEADER,
     HEADER_SIZE,
@@ -220,7 +221,9 @@ class Decoder:
         need = length + OVERHEAD
         frame: bytes | None = None
         used = 0
-        if len(body) >= need:  # ``need`` body bytes take at most 2·need wire bytes
+        # ``need`` body bytes take at most 2·need wire bytes; with an escape in sight, look at
+        # once, so a bad escape is dropped when it arrives (PROTOCOL.md §4), not later
+        if len(body) >= need or ESC_BYTE in body:
             frame, used = unstuff_prefix(body[: 2 * need], need)
         if frame is None:
             if used < 0:  # bad escape

@@ -14,7 +14,7 @@ import math
 import time
 from dataclasses import replace
 
-from device.board import BoardError, BoardInfo, BoardEvent, EventLog, LinkStats
+from device.board import BoardError, BoardEvent, BoardInfo, EventLog, LinkStats
 from device.board_logic import BoardLogic, BoardLogicConfig, vent_command
 from device.frames import CommandFrame, SensorFrame
 from device.messages import PROTOCOL_VERSION, AckResult, Capability
@@ -75,9 +75,9 @@ class SimBoard:
         self._require_connected()
         out = cmd if not self._needs_ack else vent_command(cmd.seq, cmd.estop)
         asked = self._ack_requested
-        if asked:
-            out = replace(out, ack_faults=True)
-            self._ack_requested = False
+        if asked != out.ack_faults:  # ACK_FAULTS goes out only for acknowledge()
+            out = replace(out, ack_faults=asked)
+        self._ack_requested = False
         now = self.board_time_us
         acks = self.logic.on_command(out, now)
         self._sent += 1
@@ -96,9 +96,10 @@ class SimBoard:
         return self._events.take()
 
     @property
-    def identity(self) -> BoardInfo:
-        """The software board."""
-        self._require_connected()
+    def identity(self) -> BoardInfo | None:
+        """The software board (None until connected)."""
+        if not self._connected:
+            return None
         cfg = self.plant.config
         return BoardInfo(
             kind=self.kind,
@@ -150,8 +151,9 @@ class SimBoard:
         logic = self.logic
         logic.tick(now_us)
         report = logic.report(self.plant.step(logic.outputs()))
-        for notice in logic.take_notices():
-            self._events.add("board_fault", notice.text, int(notice.code))
+        for notice in logic.take_notices():  # code NONE: informational
+            kind = "board_fault" if notice.code else "board_info"
+            self._events.add(kind, notice.text, int(notice.code))
         if self._latest is not None:
             self._superseded += 1
         self._latest = report

@@ -1,6 +1,6 @@
 """Proportional valve and one double-acting cylinder behind its solenoid (DESIGN.md §3).
 
-Valve: 0–10 V, closed centre at 5 V, ±0.02 V deadband, spool as a first-order lag of 1.6 ms
+Valve: 0–10 V, closed centre at 5 V, ±5 mV deadband, spool as a first-order lag of 1.6 ms
 (~100 Hz). Its opening u ∈ [−1, 1] sets a free-piston flow velocity v_flow = u · V_FLOW_MAX ·
 √(p_supply / 120 kPa), shared among the cylinders whose solenoids are open.
 

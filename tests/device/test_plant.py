@@ -118,7 +118,7 @@ def test_noise_free_sensors_read_the_true_force_one_sample_late() -> None:
 
 
 # -- E-STOP ---------------------------------------------------------------------------------
-def test_estop_latches_and_stops_the_flow() -> None:
+def test_estop_latches_and_releases_force() -> None:
     p = plant()
     for _ in range(40):
         p.step(cmd(7.5, 0b1111))
@@ -126,14 +126,13 @@ def test_estop_latches_and_stops_the_flow() -> None:
     assert all(s > 0.5 for s in moving)
     f = p.step(cmd(7.5, 0b1111, estop=True))
     assert f.status & Status.ESTOP
+    # the host keeps asking to extend and to lower: ignored, latched
     frames = [p.step(cmd(10.0, 0b1111, lift=-1)) for _ in range(300)]
     assert all(fr.status & Status.ESTOP for fr in frames)  # latched
-    assert p.spool == 0.0
+    assert p.spool == pytest.approx(-1.0)  # the valve drives every cylinder back (vent)
     assert frames[-1].status & Status.LIFT_UP  # lift ignored too
-    # with no flow the pistons coast to rest within a few air-spring time constants
-    for a, b in zip(frames[100].position_mm, frames[-1].position_mm, strict=True):
-        assert abs(b - a) < 1e-3
-    assert all(s < m + 2.0 for s, m in zip(frames[-1].position_mm, moving, strict=True))
+    # DESIGN.md §5: the safe state releases force, it never freezes a pressing shield
+    assert all(s < 0.5 for s in frames[-1].position_mm)
 
 
 # -- contact --------------------------------------------------------------------------------
