@@ -3,8 +3,10 @@
 Pure code, independent of the controller: no I/O, no threads, no clock — the loop hands in each
 cycle's board frame and what it is doing, and gets back the new trips. Rules ([§5 bullet]):
 
-* FORCE_CEILING — any sensor's force above ``ceiling_n`` (default 8 N, never above 10 N) for
-  ``ceiling_samples`` frames in a row (2: one noisy sample is not a press); targets
+* FORCE_CEILING — any sensor's force above ``ceiling_n − ceiling_margin_n`` (7.5 N) for
+  ``ceiling_samples`` frames in a row (2: one noisy sample is not a press, and a press still
+  rising is released before it reaches ``ceiling_n``, 8 N, never above 10 N), or a single frame
+  above ``ceiling_n + ceiling_margin_n`` (8.5 N); targets
   are accepted only in 3–8 N (``validate_target_force``) [hard force ceiling].
 * FORCE_RATE — the moving joint, in contact, rises faster than ``force_rate_limit_n_s``,
   measured (F[n] − F[n−4]) / (4·dt) [rate limits on force near contact].
@@ -375,7 +377,8 @@ class SafetySupervisor:
                 # one sample above the ceiling can be sensor noise (0.1–0.5 N rms); a press
                 # lasts: ``ceiling_samples`` frames in a row (10 ms at 200 Hz by default)
                 over[s] += 1
-                if over[s] >= lim.ceiling_samples:
+                # …but one sample above the ceiling itself by the margin is no noise at all
+                if over[s] >= lim.ceiling_samples or f > lim.ceiling_n + lim.ceiling_margin_n:
                     self._trip(out, TripCode.FORCE_CEILING, joint, s, _MSG_CEILING, value=f)
             else:
                 over[s] = 0

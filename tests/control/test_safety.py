@@ -156,11 +156,11 @@ def test_force_at_ceiling_does_not_trip_and_the_configured_limit_is_used(feed: F
 
 
 def test_one_noisy_sample_above_the_ceiling_does_not_trip_but_two_do() -> None:
-    feed = Feed(SafetyLimits(ceiling_margin_n=0.0))  # default: two frames in a row
-    assert feed.step(forces=(6, 6, 6, 8.3, 6, 6, 6)) == []
+    feed = Feed()  # default: two frames in a row above 7.5 N
+    assert feed.step(forces=(6, 6, 6, 7.8, 6, 6, 6)) == []
     assert feed.step(forces=(6,) * 7) == []  # the spike is gone: the count restarts
-    assert feed.step(forces=(6, 6, 6, 8.3, 6, 6, 6)) == []
-    (trip,) = feed.step(forces=(6, 6, 6, 8.1, 6, 6, 6))
+    assert feed.step(forces=(6, 6, 6, 7.8, 6, 6, 6)) == []
+    (trip,) = feed.step(forces=(6, 6, 6, 7.9, 6, 6, 6))
     assert desc(trip) == (TripCode.FORCE_CEILING, 2, 3, VENT)
 
 
@@ -172,6 +172,14 @@ def test_the_trip_comes_a_margin_below_the_ceiling() -> None:
     assert feed.step(forces=(6, 6, 6, 7.6, 6, 6, 6)) == []
     (trip,) = feed.step(forces=(6, 6, 6, 7.7, 6, 6, 6))
     assert trip.code is TripCode.FORCE_CEILING and "8 N limit" in trip.message
+
+
+def test_a_single_frame_well_above_the_ceiling_trips_at_once() -> None:
+    feed = Feed()
+    assert feed.step(forces=(6, 6, 6, 8.4, 6, 6, 6)) == []  # could still be one noisy sample
+    feed = Feed()
+    (trip,) = feed.step(forces=(6, 6, 6, 8.6, 6, 6, 6))  # no noise makes 8.6 N of 7 N
+    assert trip.code is TripCode.FORCE_CEILING and trip.joint == 2
 
 
 # --- stale data ----------------------------------------------------------------------------------
