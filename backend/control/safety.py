@@ -6,8 +6,9 @@ cycle's board frame and what it is doing, and gets back the new trips. Rules ([�
 * FORCE_CEILING — any sensor's force above ``ceiling_n − ceiling_margin_n`` (7.5 N) for
   ``ceiling_samples`` frames in a row (2: one noisy sample is not a press, and a press still
   rising is released before it reaches ``ceiling_n``, 8 N, never above 10 N), or a single frame
-  above ``ceiling_n + ceiling_margin_n`` (8.5 N); targets
-  are accepted only in 3–8 N (``validate_target_force``) [hard force ceiling].
+  above ``ceiling_n + ceiling_margin_n`` (8.5 N); targets are accepted only in
+  ``target_min_n``–``target_max_n``, 3–6.5 N (``validate_target_force``: the tighter sensor of a
+  pair runs ~1 N above the feedback) [hard force ceiling].
 * FORCE_RATE — the moving joint, in contact, rises faster than ``force_rate_limit_n_s``,
   measured (F[n] − F[n−4]) / (4·dt) [rate limits on force near contact].
 * APPROACH_SPEED — the moving joint bends towards the body faster than
