@@ -485,12 +485,18 @@ class FitSequencer:
         sp = self._sp
         worst: JointCtl | None = None
         worst_dev = sp.hold_band_n
+        sf = self._sensor_f
+        soft = sp.soft_limit_n
+        target = self.target_n
         for jc in self.joints:
-            dev = abs(jc.force_f - self.target_n)
+            if jc.phase is not JointPhase.LOCKED:
+                continue
+            dev = abs(jc.force_f - target)
             # a locked joint whose tighter sensor presses above the soft limit comes first
-            if max(self._sensor_f[i] for i in JOINT_SENSORS[jc.joint - 1]) > sp.soft_limit_n:
+            idx = JOINT_SENSORS[jc.joint - 1]
+            if sf[idx[0]] > soft or sf[idx[-1]] > soft:
                 dev += 10.0
-            if jc.phase is JointPhase.LOCKED and dev > worst_dev:
+            if dev > worst_dev:
                 worst, worst_dev = jc, dev
         if worst is None:
             return
