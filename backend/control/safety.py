@@ -50,9 +50,9 @@ from device.frames import (
     SensorFrame,
     Status,
 )
+from device.geometry import JOINT_RANGE_DEG  # re-exported: the loop passes it in CycleInput
 
 HARD_MAX_CEILING_N = 10.0  #: no configuration may set the force ceiling above this
-JOINT_RANGE_DEG: tuple[float, float, float, float] = (20.0, 15.0, 15.0, 10.0)  #: DESIGN §1
 RATE_SPAN_SAMPLES = 4  #: force rate and approach speed are taken over this many sample periods
 
 #: joint (1–4) of each sensor index
