@@ -39,7 +39,7 @@ class Strategy(StrEnum):
 class ImpedanceParams(BaseModel):
     """Impedance law parameters (eq. 2, 4, 5, 7; Table 1)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     m0: float = Field(0.5, gt=0, le=10, description="inertia, Nm/(rad s²)")
     b0: float = Field(80.0, gt=0, le=1000, description="damping, Nm/(rad s)")
@@ -74,7 +74,7 @@ class ImpedanceParams(BaseModel):
 class PidParams(BaseModel):
     """Inner cylinder-position PID (paper §4.3): stroke error in mm → valve volts about 5 V."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     kp: float = Field(3.5, ge=0, le=100, description="V/mm")
     ki: float = Field(0.01, ge=0, le=100, description="V/(mm s)")
@@ -85,7 +85,7 @@ class PidParams(BaseModel):
 class SequencerParams(BaseModel):
     """Joint-by-joint fitting, hold supervision and retraction."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     #: the target force (N) on each joint's feedback; the upper bound is the safety layer's
     #: target_max_n (6.5 N with the 8 N ceiling: see backend/control/safety.py)
@@ -133,7 +133,7 @@ class SequencerParams(BaseModel):
 class ControlParams(BaseModel):
     """The one settings object the control core reads."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     strategy: Strategy = Strategy.FAVIC
     impedance: ImpedanceParams = ImpedanceParams()
