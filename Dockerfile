@@ -18,8 +18,9 @@ RUN groupadd --system --gid "${GID}" shieldcare \
  && chown shieldcare:shieldcare /data
 
 # The package, installed as a user gets it (not editable); the sources are not kept.
-# (When frontend/ and migrations/ exist, the built UI and the Alembic scripts must reach the
-# image too: as package data, or copied beside it.)
+# The Alembic scripts go beside it, in the service's working directory, where
+# backend/storage/db.py looks for ./migrations when the package has none next to it.
+# (When frontend/ exists, its built UI must reach the image too.)
 WORKDIR /tmp/src
 COPY pyproject.toml README.md ./
 COPY backend/ backend/
@@ -33,13 +34,13 @@ ENV SHIELDCARE_DATA_DIR=/data
 
 USER ${UID}:${GID}
 WORKDIR /home/shieldcare
+COPY --chown=${UID}:${GID} alembic.ini ./
+COPY --chown=${UID}:${GID} migrations/ migrations/
 EXPOSE 8000
 
-# HEALTHCHECK: later, when the service has a health endpoint (issue 4). The image has no curl:
-#   HEALTHCHECK --interval=10s --timeout=3s --start-period=20s CMD ["python", "-c", \
-#     "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/v1/health', timeout=2)"]
+# The image has no curl: Python asks the service's own health endpoint (no sign-in needed).
+HEALTHCHECK --interval=10s --timeout=3s --start-period=20s CMD ["python", "-c", \
+  "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/v1/health', timeout=2)"]
 
-# Until the service exists (issue 4) the image runs the paper's comparison and exits. Then this
-# one line becomes the service, listening on all the container's interfaces, e.g.:
-#   CMD ["shieldcare", "serve", "--host", "0.0.0.0", "--port", "8000"]
-CMD ["shieldcare", "compare"]
+# The service, listening on all the container's interfaces (compose publishes port 8000).
+CMD ["shieldcare", "serve", "--host", "0.0.0.0", "--port", "8000"]

@@ -2,8 +2,7 @@
 # a virtualenv in .venv with the package (editable) and its dev tools, rebuilt when
 # pyproject.toml changes. Only Python 3.11 and make are assumed on the machine.
 #
-#   make run        set up, then run the app (until the service exists, issue 4: the paper's
-#                   comparison on the simulator)
+#   make run        set up, then start the service on the simulator: http://127.0.0.1:8000/
 #   make test       set up, then every check: ruff, mypy, pytest (fails if no test ran)
 #   make setup | lint | typecheck | unit | bench | clean | help
 #
@@ -15,8 +14,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 PIP := $(BIN)/python -m pip --disable-pip-version-check
-# What `make run` runs. When `shieldcare serve` exists (issue 4) this one line becomes `serve`.
-RUN_ARGS ?= compare
+# What `make run` runs: the service on the simulator (http://127.0.0.1:8000/, data and its SQLite
+# file in ~/.local/share/shieldcare). Another: make run RUN_ARGS="compare"
+RUN_ARGS ?= serve
 BENCHES := $(sort $(filter-out bench/__init__.py,$(wildcard bench/*.py)))
 
 .DEFAULT_GOAL := help

@@ -2,8 +2,10 @@
 #   docker compose up -d --build
 # With the real shield's STM32 on a serial port, add the override (README, Docker):
 #   docker compose -f docker-compose.yml -f docker-compose.serial.yml up -d
-# Until `shieldcare serve` exists (issue 4) the image's command is `shieldcare compare`, which
-# exits when done: run it once with `docker compose run --rm shieldcare` instead of `up`.
+# First start: open http://localhost:8000/ and create the first admin, or from the shell:
+#   docker compose exec shieldcare shieldcare user add NAME --role admin
+# The control loop asks for a real-time priority (backend/service/priority.py): the rtprio and
+# nice limits below let the non-root service user have it without any added capability.
 name: shieldcare
 
 services:
@@ -20,6 +22,9 @@ services:
       SHIELDCARE_BOARD: sim
       SHIELDCARE_DATA_DIR: /data
       SHIELDCARE_DATABASE_URL: sqlite:////data/shieldcare.db
+    ulimits:
+      rtprio: 20    # SCHED_FIFO up to priority 20 for the control loop thread
+      nice: 30      # or a nice value down to -10 where real-time is refused
     restart: unless-stopped
 
 volumes:

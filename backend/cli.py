@@ -1,5 +1,6 @@
-"""The ``shieldcare`` command line: ``compare`` (the paper reproduced), ``sweep`` (robustness) and
-``emulator`` (the software plant served as a board on a pseudo-terminal).
+"""The ``shieldcare`` command line: ``compare`` (the paper reproduced), ``sweep`` (robustness),
+``emulator`` (the software plant served as a board on a pseudo-terminal) and ``user add`` (a
+user created from the shell, backend/auth/admin_cli.py).
 
 ``main(argv)`` returns the exit code: 0 done, 1 a run raised (reported, the rest completed),
 2 bad arguments or input (one line on stderr, no traceback). Subcommands import their heavy
@@ -213,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.set_defaults(handler=_cmd_sweep)
     _add_emulator(sub)
+    from backend import serve_cli  # argparse only; its handler imports the service
+
+    serve_cli.add_subcommand(sub)
+    from backend.auth import admin_cli  # argparse only; its handler imports the database
+
+    admin_cli.add_subcommand(sub)
     return parser
 
 

@@ -73,6 +73,10 @@ class Settings(BaseSettings):
     command_timeout_s: float = Field(0.5, gt=0, le=10)
     #: the GIL switch interval (s): short, so the loop thread gets the CPU back in time
     switch_interval_s: float = Field(0.0005, gt=0, le=0.01)
+    #: ask for a real-time priority for the control loop thread (needs CAP_SYS_NICE)
+    loop_realtime: bool = True
+    #: how much lower than the control loop the web threads run (nice steps; 0: the same)
+    web_nice: int = Field(0, ge=0, le=19)
     cors_origins: list[str] = Field(default_factory=list)  #: empty: CORS off
     session_ttl_s: int = Field(12 * 3600, ge=60)
     cookie_secure: bool = False  #: True behind HTTPS

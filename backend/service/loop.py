@@ -39,10 +39,11 @@ from backend.control.params import ControlParams, Strategy
 from backend.control.safety import CycleInput, SafetyLimits, SafetySupervisor
 from backend.control.sequencer import FitSequencer, JointPhase, Phase
 from backend.experiments.run import expected_contact_deg, shared_fuzzy
+from backend.service import priority
 from backend.service.requests import LoopReply, LoopRequest
 from backend.service.ring import Ring
 from backend.service.states import Command, Event, Refused, State, StateMachine
-from backend.service.timing import Deadlines
+from backend.service.timing import GC_WATCH, Deadlines, GcPacer
 from device.board import Board, BoardInfo, LinkStats
 from device.frames import (
     ALL_JOINTS_MASK,
@@ -143,6 +144,7 @@ class LoopConfig:
     period_s: float = 0.005
     hatch_source: str = "api"  #: "api" (PUT /bed/hatch) or "board" (the board's input)
     sim_bmi: float | None = None  #: the simulator's patient BMI (expected contact), if known
+    realtime: bool = True  #: ask for a real-time priority for the loop thread (priority.py)
 
 
 def _now_iso() -> str:
@@ -164,12 +166,16 @@ class ControlLoop:
         self.samples: Ring[Sample] = Ring(SAMPLE_RING)
         self.events: Ring[LoopEvent] = Ring(EVENT_RING)
         self.timing = Deadlines(self.config.period_s, clock=clock)
+        self._gc = GcPacer()
         self.snapshot = Snapshot()
         self.board_info: BoardInfo | None = None
         self.link: LinkStats | None = None
         self.error: str | None = None  #: why the thread stopped, if it did on its own
+        self.scheduling = "normal"  #: the loop thread's priority: fifo, nice or normal
         self._clock = clock
         self._requests: queue.SimpleQueue[LoopRequest] = queue.SimpleQueue()
+        self._urgent: queue.SimpleQueue[LoopRequest] = queue.SimpleQueue()  #: E-STOPs
+        self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._sm = StateMachine()
@@ -184,6 +190,7 @@ class ControlLoop:
         self._fault: dict[str, Any] | None = None
         self._link_losses = 0
         self._pending_reset: tuple[LoopRequest, int] | None = None
+        self._after_write: list[LoopRequest] = []  #: E-STOPs answered after this cycle's write
         self._started = False  # the start-up check is done
         self._patient: str | None = None
         self._target_n = self.config.params.sequencer.target_n
@@ -203,6 +210,7 @@ class ControlLoop:
         # the collector's reach; later collections see only what is created afterwards.
         gc.collect()
         gc.freeze()
+        GC_WATCH.install()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
 
@@ -224,22 +232,30 @@ class ControlLoop:
             reason = self.error or "the control loop is not running"
             request.complete(LoopReply(False, self._sm.state.value, reason))
             return
+        if request.kind == Command.ESTOP.value:
+            self._urgent.put(request)
+            self._wake.set()  # handled within the current sleep, not at the next deadline
+            return
         self._requests.put(request)
 
     # -- the thread ----------------------------------------------------------------------------
     def _run(self) -> None:
+        self.scheduling = priority.promote(self.config.realtime)
         self._t0 = self._clock()
         self.timing.start()
+        self._gc.install()
         try:
             while not self._stop.is_set():
-                late = self.timing.wait()
+                late = self.timing.wait(self._wake, self._urgent_now)
                 self._cycle_once(late > self.config.period_s * 0.5)
+                self._gc.step()  # after the write: in the slack of the period
         except Exception as exc:  # never leave the board pressing: vent and say why
             log.exception("control loop crashed")
             self.error = f"control loop stopped: {exc}"
             self._latch("loop_error", self.error, None, "loop")
             self._publish_snapshot()
         finally:
+            self._gc.uninstall()
             try:
                 self._write_safe()
             except Exception:
@@ -274,6 +290,12 @@ class ControlLoop:
         self._take_requests(now)
         self._progress(now)
         self._write(now)
+        if self._after_write:
+            written = time.monotonic()
+            for req in self._after_write:
+                req.complete(LoopReply(True, self._sm.state.value,
+                                       data={"written_monotonic_s": written}))
+            self._after_write.clear()
         self._publish_sample(now)
         self._publish_snapshot()
 
@@ -390,12 +412,9 @@ class ControlLoop:
             self._emit("refused", req.source, reason, {"command": kind})
             return LoopReply(False, sm.state.value, reason)
         if cmd is Command.ESTOP:
-            self._transition(cmd, req.source, now)
-            self._fault = {"code": "estop", "message": "Emergency stop pressed.", "joint": None,
-                           "t_s": now, "time": _now_iso(), "source": req.source}
-            if self._seq is not None:
-                self._seq.vent(now, "emergency stop", None)
-            return LoopReply(True, sm.state.value)
+            self._estop(req, now)
+            self._after_write.append(req)  # answered once the stop is on the wire
+            return None
         if cmd is Command.RESET:
             f = self._frame
             if self.board.link.needs_ack or (f is not None and f.status & _LATCHES):
@@ -413,6 +432,43 @@ class ControlLoop:
         if self._seq is not None and sm.state is State.RETRACTING:
             self._seq.start_retract(now)
         return LoopReply(True, sm.state.value)
+
+    def _estop(self, req: LoopRequest, now: float) -> None:
+        self._transition(Command.ESTOP, req.source, now)
+        self._fault = {"code": "estop", "message": "Emergency stop pressed.", "joint": None,
+                       "t_s": now, "time": _now_iso(), "source": req.source}
+        if self._pending_reset is not None:  # a reset waiting for the board is overruled
+            pending, _ = self._pending_reset
+            self._pending_reset = None
+            pending.complete(LoopReply(False, self._sm.state.value, "the emergency stop was "
+                                       "pressed during the reset"))
+        if self._seq is not None:
+            self._seq.vent(now, "emergency stop", None)
+
+    def _urgent_now(self) -> None:
+        """E-STOPs that arrived during the sleep: on the wire now, between deadlines."""
+        taken = []
+        while True:
+            try:
+                req = self._urgent.get_nowait()
+            except queue.Empty:
+                break
+            if req.take():
+                taken.append(req)
+        if not taken:
+            return
+        now = self._clock() - self._t0
+        for req in taken:
+            self._estop(req, now)
+        if not self._started:  # the start-up handshake owns the wire: the next cycle sends it
+            self._after_write.extend(taken)
+            return
+        self._write_safe()
+        written = time.monotonic()
+        for req in taken:
+            req.complete(LoopReply(True, self._sm.state.value,
+                                   data={"written_monotonic_s": written}))
+        self._publish_snapshot()
 
     def _check_reset(self, now: float) -> None:
         assert self._pending_reset is not None
@@ -462,7 +518,9 @@ class ControlLoop:
         if params.strategy is Strategy.FAVIC and self._fuzzy is None:
             return LoopReply(False, self._sm.state.value, "the fuzzy system is not ready")
         fuzzy = self._fuzzy if params.strategy is Strategy.FAVIC else None
-        bmi = req.args.get("bmi", self.config.sim_bmi)
+        # on the simulator the virtual patient is the body being fitted, whatever the record
+        # says; on a real shield the patient record's BMI sets where contact is expected
+        bmi = self.config.sim_bmi if self.config.sim_bmi is not None else req.args.get("bmi")
         expected = expected_contact_deg(bmi) if bmi is not None else None
         seq = FitSequencer(params, expected, fuzzy)
         self._transition(Command.FIT, req.source, now)

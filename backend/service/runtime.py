@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import threading
 from typing import Any, Protocol
 
 from backend.service.loop import ControlLoop, LoopConfig, LoopEvent
@@ -74,13 +76,24 @@ class Runtime:
                 period_s=settings.loop_period_s,
                 hatch_source=settings.hatch_source,
                 sim_bmi=bmi,
+                realtime=settings.loop_realtime,
             ),
         )
         self._cursor = 0
 
     def start(self) -> None:
-        """Connect the board and start the loop thread (raises BoardError)."""
+        """Connect the board and start the loop thread (raises BoardError); then lower the
+        calling thread's priority (``settings.web_nice``) — the web side's event loop, whose
+        worker threads inherit it — so that on a busy machine the scheduler wakes the control
+        loop first. Lowering a priority needs no privilege; the loop keeps the process's own."""
         self.loop.start()
+        nice = self.settings.web_nice
+        if nice > 0 and hasattr(os, "setpriority"):
+            try:
+                tid = threading.get_native_id()
+                os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + nice)
+            except OSError as exc:  # not fatal: only the timing margin is smaller
+                log.warning("could not lower the web threads' priority: %s", exc)
 
     def stop(self) -> None:
         """Stop and join the loop; the board is left in its safe state."""

@@ -77,14 +77,27 @@ class Deadlines:
         """The grid starts now."""
         self._next = self._clock() + self.period_s
 
-    def wait(self) -> float:
-        """Sleep until the next deadline; return the lateness (s) of this cycle's start."""
+    def wait(
+        self, wake: threading.Event | None = None, urgent: Callable[[], None] | None = None
+    ) -> float:
+        """Sleep until the next deadline; return the lateness (s) of this cycle's start.
+
+        With ``wake`` and ``urgent``: a ``wake.set()`` from another thread during the sleep
+        runs ``urgent()`` at once (E-STOP), then the sleep goes on to the same deadline.
+        """
         now = self._clock()
         body = now - self._cycle_start if self.cycles else 0.0
         if body > self.max_body_s:
             self.max_body_s = body
         remaining = self._next - now
-        if remaining > 0:
+        if wake is not None and urgent is not None:
+            while remaining > 0:
+                if wake.wait(remaining):
+                    wake.clear()
+                    urgent()
+                now = self._clock()
+                remaining = self._next - now
+        elif remaining > 0:
             self._sleep(remaining)
             now = self._clock()
         late = now - self._next
@@ -136,3 +149,85 @@ class Deadlines:
         self.missed = 0
         self.late_cycles = 0
         self.max_body_s = 0.0
+
+
+class GcWatch:
+    """The garbage collector's pauses (any thread's: they hold the GIL, so the loop waits)."""
+
+    def __init__(self) -> None:
+        self.max_ms = [0.0, 0.0, 0.0]
+        self.count = [0, 0, 0]
+        self._t = 0.0
+
+    def install(self) -> None:
+        """Start watching (idempotent)."""
+        import gc
+
+        if self._callback not in gc.callbacks:
+            gc.callbacks.append(self._callback)
+
+    def _callback(self, phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            self._t = time.perf_counter()
+            return
+        g = info.get("generation", 0)
+        ms = (time.perf_counter() - self._t) * 1e3
+        self.count[g] += 1
+        if ms > self.max_ms[g]:
+            self.max_ms[g] = ms
+
+    def as_dict(self) -> dict[str, list[float] | list[int]]:
+        """JSON-ready: max pause (ms) and count per generation 0, 1, 2."""
+        return {"gc_max_ms": [round(x, 3) for x in self.max_ms], "gc_count": list(self.count)}
+
+
+GC_WATCH = GcWatch()
+
+
+class GcPacer:
+    """The loop runs the garbage collector itself, right after its write, when the rest of the
+    period is slack — instead of the collector stopping every thread (GIL held) whenever some
+    web thread happens to cross a threshold, which is where most missed deadlines came from.
+
+    ``install()`` turns automatic collection off for the process; ``step()`` (loop thread, once
+    per cycle) collects the young generation once ``young_limit`` objects are pending, every
+    ``mid_every``-th time the middle one too, and the old one every ``full_every_s``.
+    ``uninstall()`` gives collection back to the interpreter (when the loop stops).
+    """
+
+    def __init__(self, young_limit: int = 2000, mid_every: int = 10,
+                 full_every_s: float = 120.0) -> None:
+        self.young_limit = young_limit
+        self.mid_every = mid_every
+        self.full_every_s = full_every_s
+        self.collections = [0, 0, 0]
+        self._last_full = time.monotonic()
+        self._young = 0
+        self._was_enabled = True
+
+    def install(self) -> None:
+        import gc
+
+        self._was_enabled = gc.isenabled()
+        gc.disable()
+
+    def uninstall(self) -> None:
+        import gc
+
+        if self._was_enabled:
+            gc.enable()
+
+    def step(self) -> None:
+        import gc
+
+        if gc.get_count()[0] < self.young_limit:
+            return
+        now = time.monotonic()
+        if now - self._last_full >= self.full_every_s:
+            gen = 2
+            self._last_full = now
+        else:
+            self._young += 1
+            gen = 1 if self._young % self.mid_every == 0 else 0
+        gc.collect(gen)
+        self.collections[gen] += 1

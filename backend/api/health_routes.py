@@ -1,0 +1,61 @@
+"""``GET /health``: is the service well — for an operator and for a monitor (no auth)."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from fastapi import APIRouter, Request
+
+from backend.service.loop import ControlLoop
+from backend.service.timing import GC_WATCH
+
+router = APIRouter(tags=["health"])
+_STARTED = time.monotonic()
+
+
+@router.get("/health", summary="Service, board and control loop health (no sign-in)")
+def health(request: Request) -> dict[str, Any]:
+    """``status`` is ``ok``, or ``degraded`` with the reasons in ``problems``."""
+    loop: ControlLoop | None = getattr(request.app.state, "loop", None)
+    problems: list[str] = []
+    board: dict[str, Any] = {"connected": False}
+    loop_info: dict[str, Any] = {"running": False}
+    state = None
+    if loop is None:
+        problems.append("the control loop has not started")
+    else:
+        snap = loop.snapshot
+        state = snap.state
+        info = loop.board_info
+        link = loop.link
+        board = {
+            "connected": bool(link and link.connected),
+            "kind": info.kind if info else None,
+            "id": info.board_id if info else None,
+            "firmware": info.firmware_version if info else None,
+            "control_on": not snap.board_needs_ack,
+            "link_losses": link.link_losses if link else 0,
+        }
+        loop_info = {"running": loop.alive, "scheduling": loop.scheduling,
+                     **loop.timing.snapshot().as_dict(), **GC_WATCH.as_dict()}
+        if not loop.alive:
+            problems.append(loop.error or "the control loop is not running")
+        if not board["connected"]:
+            problems.append("the control box is not connected")
+        if snap.fault:
+            problems.append(f"fault latched: {snap.fault['message']}")
+    audit = getattr(request.app.state, "audit", None)
+    audit_failures = getattr(audit, "failures", 0)
+    if audit_failures:
+        problems.append(f"{audit_failures} audit records could not be written")
+    return {
+        "status": "ok" if not problems else "degraded",
+        "problems": problems,
+        "version": request.app.version,
+        "uptime_s": round(time.monotonic() - _STARTED, 1),
+        "state": state,
+        "board": board,
+        "loop": loop_info,
+        "board_kind_setting": request.app.state.settings.board,
+    }

@@ -1,0 +1,1 @@
+"""Authentication: roles, password hashing, login rate limit, login sessions and API keys."""

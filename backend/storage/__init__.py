@@ -1,0 +1,1 @@
+"""Storage: the SQLAlchemy models, the database handle and the audit trail (DESIGN.md §7)."""
