@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import socket
 import sys
 from typing import Any
 
@@ -54,12 +55,37 @@ def run(args: argparse.Namespace, prog: str) -> int:
     print(f"ShieldCare on http://{settings.host}:{settings.port}/ ({settings.board} board, "
           f"database {settings.db_url})", flush=True)
     try:
-        uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level,
-                    ws_max_size=64 * 1024, timeout_graceful_shutdown=3)
+        sock = listening_socket(settings.host, settings.port, settings.socket_sndbuf_bytes)
+    except OSError as exc:
+        print(f"{prog}: error: cannot listen on {settings.host}:{settings.port}: "
+              f"{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    config = uvicorn.Config(app, log_level=args.log_level, ws_max_size=64 * 1024,
+                            timeout_graceful_shutdown=3)
+    try:
+        uvicorn.Server(config).run(sockets=[sock])
     except BoardError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 1
+    finally:
+        sock.close()
     return 0
+
+
+def listening_socket(host: str, port: int, sndbuf: int) -> socket.socket:
+    """The TCP socket the service listens on. Its send buffer is fixed at ``sndbuf`` (the
+    connections inherit it) instead of growing to megabytes: a WebSocket client that stops
+    reading then fills it in seconds, its sends block, and it is dropped (live_routes.py)."""
+    family, kind, proto, _, addr = socket.getaddrinfo(
+        host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)[0]
+    sock = socket.socket(family, kind, proto)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    if sndbuf:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, sndbuf)
+    sock.bind(addr)
+    sock.listen(128)
+    sock.set_inheritable(True)
+    return sock
 
 
 def _one_line(exc: Exception) -> str:

@@ -82,6 +82,8 @@ class Settings(BaseSettings):
     cookie_secure: bool = False  #: True behind HTTPS
     login_attempts: int = Field(5, ge=1)  #: failures per name and client per window
     login_window_s: float = Field(60.0, gt=0)
+    #: each connection's TCP send buffer (bytes; 0: the kernel's autotuning, up to megabytes)
+    socket_sndbuf_bytes: int = Field(128 * 1024, ge=0, le=16 * 1024 * 1024)
     max_body_bytes: int = Field(64 * 1024, ge=1024)
     frontend_dir: Path | None = None  #: the built UI; None: frontend/dist next to the package
 

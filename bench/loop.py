@@ -26,6 +26,7 @@ import asyncio
 import contextlib
 import datetime
 import json
+import math
 import os
 import platform
 import socket
@@ -168,8 +169,8 @@ async def _under_load(base: str, key: str, args: argparse.Namespace, seconds: fl
     if estop:
         estop.sort()
         out["estop_ms"] = {
-            "p50": statistics.median(estop), "p99": estop[min(len(estop) - 1,
-                                                               int(0.99 * len(estop)))],
+            # nearest-rank p99: of 100 stops, the 99th smallest
+            "p50": statistics.median(estop), "p99": estop[math.ceil(0.99 * len(estop)) - 1],
             "max": estop[-1], "roundtrip_p50": statistics.median(roundtrip), "n": len(estop),
         }
     return out

@@ -7,6 +7,7 @@ from typing import Any
 
 from fastapi import APIRouter, Request
 
+from backend.api.live_routes import STATS as LIVE_STATS
 from backend.service.loop import ControlLoop
 from backend.service.timing import GC_WATCH
 
@@ -58,4 +59,5 @@ def health(request: Request) -> dict[str, Any]:
         "board": board,
         "loop": loop_info,
         "board_kind_setting": request.app.state.settings.board,
+        "live": dict(LIVE_STATS),
     }

@@ -42,6 +42,8 @@ MAX_CLIENT_MSG = 4096
 MAX_BAD_MSGS = 10
 _CACHE_MAX = 4096
 _encoded: OrderedDict[int, str] = OrderedDict()  # sample number → JSON, shared by all clients
+#: live clients now, and since start: dropped for not reading, samples lost to slow readers
+STATS = {"clients": 0, "dropped_slow": 0, "samples_lost": 0}
 
 
 def _num(x: float) -> float | None:
@@ -128,24 +130,30 @@ async def live(ws: WebSocket) -> None:
     q = ws.query_params
     client = _Client(_rate(q.get("rate_hz"), 50.0), _batch(q.get("batch_ms"), 100.0))
     await ws.accept()
+    STATS["clients"] += 1
     await ws.send_text(json.dumps({
         "type": "hello", "rate_hz": client.rate_hz, "batch_ms": client.batch_ms,
         "state": state_out(loop.snapshot), "user": principal.actor,
     }))
     sender = asyncio.create_task(_send_forever(ws, loop, client))
+    receiver = asyncio.create_task(_receive_forever(ws, client))
     try:
-        await _receive_forever(ws, client)
-    except WebSocketDisconnect:
-        pass
+        # whichever ends first (the client left, or it was dropped) ends the other
+        await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
     finally:
-        sender.cancel()
-        with contextlib.suppress(asyncio.CancelledError, Exception):
-            await sender
+        STATS["clients"] -= 1
+        for task in (sender, receiver):
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, Exception):
+                await task
 
 
 async def _receive_forever(ws: WebSocket, client: _Client) -> None:
     while True:
-        msg = await ws.receive()
+        try:
+            msg = await ws.receive()
+        except (WebSocketDisconnect, RuntimeError):
+            return
         if msg["type"] == "websocket.disconnect":
             return
         text = msg.get("text")
@@ -189,6 +197,7 @@ async def _send_forever(ws: WebSocket, loop: ControlLoop, client: _Client) -> No
                 await _send(ws, json.dumps({"type": "event", **event_dict(ev)}))
             samples, s_cursor, lost = loop.samples.read(s_cursor)
             client.lost += lost
+            STATS["samples_lost"] += lost
             step = client.rate_hz / FULL_RATE_HZ
             chosen = []
             for s in samples:
@@ -200,8 +209,10 @@ async def _send_forever(ws: WebSocket, loop: ControlLoop, client: _Client) -> No
                 body = ",".join(chosen)
                 await _send(ws, f'{{"type":"samples","lost":{lost},"samples":[{body}]}}')
     except TimeoutError:
-        with contextlib.suppress(Exception):
-            await ws.close(code=1013, reason="the client does not read fast enough")
+        STATS["dropped_slow"] += 1
+        with contextlib.suppress(Exception):  # its socket is full: the close may not drain
+            await asyncio.wait_for(
+                ws.close(code=1013, reason="the client does not read fast enough"), 1.0)
     except (WebSocketDisconnect, RuntimeError):
         return
 

@@ -69,6 +69,11 @@ _HATCH = int(Status.HATCH_OPEN)
 _STARTUP_LATCHES = int(Status.ESTOP | Status.CEILING)
 _LATCHES = int(Status.DEADMAN | Status.ESTOP | Status.CEILING)  #: cleared by an acknowledgement
 
+_MSG_LINK_LOST = (
+    "The connection to the control box was lost. The box released the shield by itself. "
+    "Check its cable, then reset."
+)
+
 #: what a caregiver reads for each state (the UI's "current step")
 STEP_TEXT = {
     State.STOWED: "The shield is stowed in the bed.",
@@ -200,17 +205,18 @@ class ControlLoop:
     # -- life cycle ----------------------------------------------------------------------------
     def start(self) -> None:
         """Connect the board (raises BoardError) and start the thread."""
-        self.board.connect()
-        self.board_info = self.board.identity
-        self.link = self.board.link
         # the fuzzy table takes ~0.4 s to build: never inside a cycle
         self._fuzzy = shared_fuzzy(self.config.params.impedance.fuzzy_spec())
         # A full garbage collection walks every object of the process (FastAPI, pydantic,
         # numpy…): 30 ms with the GIL held, six missed cycles. Move what exists now out of
         # the collector's reach; later collections see only what is created afterwards.
+        # Both before connect(): a serial board's reader thread must not starve meanwhile.
         gc.collect()
         gc.freeze()
         GC_WATCH.install()
+        self.board.connect()
+        self.board_info = self.board.identity
+        self.link = self.board.link
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
 
@@ -278,11 +284,9 @@ class ControlLoop:
         if self._n % LINK_EVERY == 1:
             link = board.link
             self.link = link
-            if link.link_losses > self._link_losses:
+            if self._started and link.link_losses > self._link_losses:
                 self._link_losses = link.link_losses
-                self._latch("link_lost", "The connection to the control box was lost. "
-                                "The box released the shield by itself. Check its cable, then "
-                                "reset.", None, "board")
+                self._latch("link_lost", _MSG_LINK_LOST, None, "board")
         if not self._started:
             self._startup(frame, now)
         else:
@@ -309,6 +313,9 @@ class ControlLoop:
             return
         if not self.board.link.needs_ack:
             self._started = True
+            # a link lost and found again during the start-up handshake, before the service
+            # had control, is not a fault: the shield was checked stowed; from now on it is
+            self._link_losses = self.board.link.link_losses
             self._emit("loop", "loop", "control loop started; the shield is stowed", {})
             return
         stowed = bool(frame.status & _LIFT_DOWN) and all(
@@ -673,3 +680,6 @@ class ControlLoop:
 
     def _on_board_event(self, kind: str, message: str, code: int | None) -> None:
         self._emit("board", "board", message, {"event": kind, "code": code})
+        if kind == "link_lost" and self._started:
+            self._link_losses = self.board.link.link_losses
+            self._latch("link_lost", _MSG_LINK_LOST, None, "board")

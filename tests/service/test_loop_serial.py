@@ -1,0 +1,77 @@
+"""The control loop on the serial path: SerialBoard over a real pseudo-terminal to the board
+emulator (the same bytes as the STM32). Start-up handshake, the whole raise/fit, E-STOP on the
+wire, and a link loss that latches FAULT and never resumes by itself."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from backend.service.loop import ControlLoop, LoopConfig
+from device.emulator import Emulator, EmulatorConfig
+from device.frames import Status
+from device.serial_board import SerialBoard
+from device.sim.patients import get_patient
+from tests.service.test_loop import cmd, wait_state
+
+
+@pytest.fixture
+def serial_loop() -> Iterator[tuple[ControlLoop, Emulator]]:
+    emu = Emulator(EmulatorConfig(patient_id="person1", seed=0))
+    port = emu.start()
+    board = SerialBoard(port)
+    loop = ControlLoop(board, LoopConfig(sim_bmi=get_patient("person1").bmi))
+    try:
+        loop.start()
+        yield loop, emu
+    finally:
+        loop.stop()
+        emu.stop()
+
+
+def test_serial_start_raise_fit_and_estop(serial_loop: tuple[ControlLoop, Emulator]) -> None:
+    loop, _emu = serial_loop
+    wait_state(loop, "stowed", 2.0)
+    end = time.monotonic() + 2.0
+    while loop.snapshot.board_needs_ack and time.monotonic() < end:
+        time.sleep(0.02)
+    assert not loop.snapshot.board_needs_ack, "the start-up acknowledgement was not confirmed"
+    assert cmd(loop, "hatch", open=True).ok
+    assert cmd(loop, "raise").ok
+    wait_state(loop, "raised", 6.0)
+    assert cmd(loop, "fit", target_n=6.0).ok
+    time.sleep(1.0)
+    assert loop.snapshot.state == "fitting" and loop.snapshot.fault is None
+    assert cmd(loop, "estop").ok
+    end = time.monotonic() + 1.0
+    while not loop.snapshot.board_status & Status.ESTOP and time.monotonic() < end:
+        time.sleep(0.01)
+    assert loop.snapshot.board_status & Status.ESTOP, "the board did not latch the E-STOP"
+    assert cmd(loop, "reset").ok
+    wait_state(loop, "stowed", 8.0)
+
+
+def test_link_loss_latches_fault_and_needs_a_person(
+    serial_loop: tuple[ControlLoop, Emulator],
+) -> None:
+    loop, emu = serial_loop
+    wait_state(loop, "stowed", 2.0)
+    time.sleep(0.2)
+    emu.disconnect()  # the cable is pulled
+    wait_state(loop, "fault", 2.0)
+    fault = loop.snapshot.fault
+    assert fault is not None and fault["source"] in ("board", "safety")
+    assert not cmd(loop, "reset").ok  # the board is still gone: refused
+    emu.reconnect()
+    time.sleep(1.0)  # the link comes back …
+    assert loop.snapshot.state == "fault"  # … but nothing resumes by itself
+    end = time.monotonic() + 3.0
+    while True:
+        reply = cmd(loop, "reset")
+        if reply.ok or time.monotonic() > end:
+            break
+        time.sleep(0.2)
+    assert reply.ok, reply.reason
+    wait_state(loop, "stowed", 8.0)
