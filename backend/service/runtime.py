@@ -11,29 +11,15 @@ import asyncio
 import logging
 import os
 import threading
-from typing import Any, Protocol
 
 from backend.service.loop import ControlLoop, LoopConfig, LoopEvent
 from backend.settings import Settings
+from backend.storage.audit import AuditLog
 from device.board import Board, make_board
 
 log = logging.getLogger("shieldcare.runtime")
 AUDITED = frozenset({"state", "fault", "trip", "board", "sequencer", "loop"})
 DRAIN_PERIOD_S = 0.1
-
-
-class Audit(Protocol):
-    """The part of backend.storage.audit.AuditLog the runtime uses."""
-
-    def record(
-        self,
-        actor: str,
-        action: str,
-        detail: dict[str, Any] | None = None,
-        *,
-        kind: str = "user",
-        session_id: int | None = None,
-    ) -> None: ...
 
 
 def actor_kind(source: str) -> str:
@@ -50,7 +36,9 @@ def actor_kind(source: str) -> str:
 class Runtime:
     """The board and the loop of one service process."""
 
-    def __init__(self, settings: Settings, audit: Audit, *, board: object | None = None) -> None:
+    def __init__(
+        self, settings: Settings, audit: AuditLog, *, board: object | None = None
+    ) -> None:
         self.settings = settings
         self.audit = audit
         bmi = None
