@@ -23,6 +23,7 @@ STOWED). After a link loss nothing resumes by itself.
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import logging
 import math
@@ -42,7 +43,7 @@ from backend.experiments.run import expected_contact_deg, shared_fuzzy
 from backend.service import priority
 from backend.service.requests import LoopReply, LoopRequest
 from backend.service.ring import Ring
-from backend.service.states import Command, Event, Refused, State, StateMachine
+from backend.service.states import LATCHED, Command, Event, Refused, State, StateMachine
 from backend.service.timing import GC_WATCH, Deadlines, GcPacer
 from device.board import Board, BoardInfo, LinkStats
 from device.frames import (
@@ -61,6 +62,7 @@ log = logging.getLogger("shieldcare.loop")
 SAMPLE_RING = 4096  #: ~20 s of samples at 200 Hz for the live readers
 EVENT_RING = 2048
 STOWED_MAX_DEG = 0.5  #: at start, a joint bent less than this counts as straight
+FAULT_TAIL_S = 2.0  #: after a fault, the session records the release this long, then ends
 RESET_WAIT_CYCLES = 40  #: how long reset waits for the board to confirm its acknowledgement
 LINK_EVERY = 10  #: board link statistics copied into the snapshot every this many cycles
 _BOARD_FAULTS = int(Fault.SUPPLY | Fault.WATCHDOG | Fault.OVERRUN) | 0x7F
@@ -101,6 +103,7 @@ class Sample(NamedTuple):
     joint: int  #: the joint being driven, 0 for none
     faults: int  #: the board's fault bits
     status: int  #: the board's status bits
+    session: int  #: the loop's key of the fitting session being recorded, 0 for none
 
 
 class LoopEvent(NamedTuple):
@@ -198,6 +201,11 @@ class ControlLoop:
         self._after_write: list[LoopRequest] = []  #: E-STOPs answered after this cycle's write
         self._started = False  # the start-up check is done
         self._patient: str | None = None
+        # the fitting session being recorded (backend/service/recorder.py stores it)
+        self._session = 0  #: its key, 0 for none
+        self._session_count = 0
+        self._session_flags: set[str] = set()  #: fitted, aborted, fault
+        self._session_end_at: float | None = None  #: a fault's tail: end the session then
         self._target_n = self.config.params.sequencer.target_n
         self._strategy = self.config.params.strategy
         self._cycle = CycleInput(None)
@@ -536,8 +544,54 @@ class ControlLoop:
         self._patient = req.args.get("patient")
         self._target_n = target
         self._strategy = params.strategy
+        self._begin_session(req, params, target)
         return LoopReply(True, self._sm.state.value,
                          data={"target_n": target, "strategy": params.strategy.value})
+
+    # -- the fitting session (what the recorder stores) ---------------------------------------
+    def _begin_session(self, req: LoopRequest, params: ControlParams, target: float) -> None:
+        if self._session:
+            self._end_session("interrupted")
+        self._session_count += 1
+        self._session = self._session_count
+        self._session_flags = set()
+        self._session_end_at = None
+        info = self.board_info
+        self._emit("session_start", req.source, "fitting session started", {
+            "session": self._session, "patient": req.args.get("patient"),
+            "strategy": params.strategy.value, "target_n": target,
+            "params": params.model_dump(mode="json"),
+            "limits": dataclasses.asdict(self.config.limits),
+            "board_kind": info.kind if info else None, "board_id": info.board_id if info else None,
+            "training": bool(req.args.get("training", False)), "operator": req.source,
+            "first_sample": self._n,
+        })
+
+    def _end_session(self, outcome: str) -> None:
+        if not self._session:
+            return
+        self._emit("session_end", "loop", f"fitting session ended: {outcome}",
+                   {"session": self._session, "outcome": outcome, "last_sample": self._n})
+        self._session = 0
+        self._session_end_at = None
+
+    def _session_progress(
+        self, before: State, after: State, trigger: Command | Event, now: float
+    ) -> None:
+        if not self._session:
+            return
+        flags = self._session_flags
+        if after is State.FITTED:
+            flags.add("fitted")
+        elif trigger is Event.FIT_ABORTED:
+            flags.add("aborted")
+        elif after in LATCHED and "fault" not in flags:
+            flags.add("fault")
+            self._session_end_at = now + FAULT_TAIL_S  # record the release, then end
+        elif after is State.STOWED:
+            outcome = ("fault" if "fault" in flags else "aborted" if "aborted" in flags
+                       else "fitted" if "fitted" in flags else "retracted")
+            self._end_session(outcome)
 
     def _configure(self, req: LoopRequest) -> LoopReply:
         state = self._sm.state
@@ -566,6 +620,7 @@ class ControlLoop:
             log.debug("dropped %s in %s: %s", trigger, before, exc.reason)
             return
         if after is not before:
+            self._session_progress(before, after, trigger, now)
             self._emit("state", source, f"{before.value} → {after.value}",
                        {"from": before.value, "to": after.value, "trigger": str(trigger)})
             bed = {State.RAISED: "raised", State.FITTED: "fitted", State.STOWED: "retracted",
@@ -640,8 +695,11 @@ class ControlLoop:
         target = seq.target_n if seq is not None else self._target_n
         self.samples.push(Sample(
             self._n, round(now, 4), f.force_n, f.angle_deg, cmd, target, self._sm.state.value,
-            (seq.active or 0) if seq is not None else 0, f.faults, f.status,
+            (seq.active or 0) if seq is not None else 0, f.faults, f.status, self._session,
         ))
+        end = self._session_end_at
+        if end is not None and now >= end:
+            self._end_session("fault")
 
     def _publish_snapshot(self) -> None:
         sm = self._sm

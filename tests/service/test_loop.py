@@ -84,8 +84,15 @@ def test_raise_refused_while_hatch_closed_then_whole_cycle(loop: ControlLoop) ->
     assert cmd(loop, "retract").state == "retracting"
     wait_state(loop, "stowed", 10.0)
     got = kinds(loop)
-    for k in ("raised", "fitted", "retracted"):
+    for k in ("raised", "fitted", "retracted", "session_start", "session_end"):
         assert k in got
+    events, _, _ = loop.events.read(0)
+    start = next(e for e in events if e.kind == "session_start")
+    end = next(e for e in events if e.kind == "session_end")
+    assert start.data["session"] == end.data["session"] == 1
+    assert start.data["patient"] == "p" and start.data["params"]["strategy"] == "favic"
+    assert end.data["outcome"] == "fitted"
+    assert loop.samples.latest() is not None and loop.samples.latest().session == 0
     timing = loop.timing.snapshot()
     assert timing.cycles > 1000 and 190 < timing.rate_hz < 210
 
@@ -113,6 +120,8 @@ def test_estop_latches_vents_and_reset_releases(loop: ControlLoop) -> None:
     assert reply.ok, reply.reason
     wait_state(loop, "stowed", 8.0)
     assert loop.snapshot.fault is None
+    ends = [e for e in loop.events.read(0)[0] if e.kind == "session_end"]
+    assert [e.data["outcome"] for e in ends] == ["fault"]  # E-STOP ends it as a fault
 
 
 def test_safety_trip_latches_fault_until_reset(loop: ControlLoop) -> None:
