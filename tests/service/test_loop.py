@@ -92,7 +92,8 @@ def test_raise_refused_while_hatch_closed_then_whole_cycle(loop: ControlLoop) ->
     assert start.data["session"] == end.data["session"] == 1
     assert start.data["patient"] == "p" and start.data["params"]["strategy"] == "favic"
     assert end.data["outcome"] == "fitted"
-    assert loop.samples.latest() is not None and loop.samples.latest().session == 0
+    last = loop.samples.latest()
+    assert last is not None and last.session == 0  # stowed again: not recording
     timing = loop.timing.snapshot()
     assert timing.cycles > 1000 and 190 < timing.rate_hz < 210
 
