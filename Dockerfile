@@ -25,7 +25,7 @@ WORKDIR /tmp/src
 COPY pyproject.toml README.md ./
 COPY backend/ backend/
 COPY device/ device/
-RUN pip install . \
+RUN pip install '.[postgresql]' \
  && rm -rf /tmp/src
 
 # A new named volume starts as a copy of this directory, so it is the service user's.

@@ -3,7 +3,8 @@
 # pyproject.toml changes. Only Python 3.11 and make are assumed on the machine.
 #
 #   make run        set up, then start the service on the simulator: http://127.0.0.1:8000/
-#   make test       set up, then every check: ruff, mypy, pytest (fails if no test ran)
+#   make test       set up, then every check: ruff, mypy, pytest (fails if no test ran), the
+#                   database tests on SQLite and on a throwaway PostgreSQL server
 #   make setup | lint | typecheck | unit | bench | clean | help
 #
 # Another interpreter: make PYTHON=/path/to/python3.11 test
@@ -69,8 +70,10 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 # pytest exits 5 when it collects no test: make treats that as a failure, as it should.
+# scripts/with-postgres installs (if missing) and starts a throwaway PostgreSQL server, so the
+# database tests run on PostgreSQL as well as SQLite, and stops it afterwards.
 unit: $(STAMP)
-	$(BIN)/pytest
+	scripts/with-postgres $(BIN)/pytest
 
 test: lint typecheck unit
 

@@ -34,8 +34,8 @@ def cheap_argon2() -> Iterator[None]:
 
 
 @pytest.fixture
-def db(tmp_path: Path) -> Iterator[Database]:
-    database = Database(f"sqlite:///{tmp_path / 'data' / 'shieldcare.db'}")
+def db(database_url: str) -> Iterator[Database]:
+    database = Database(database_url)  # SQLite and PostgreSQL (tests/conftest.py)
     database.upgrade()
     yield database
     database.dispose()

@@ -1,4 +1,4 @@
-"""Fixtures: a real SQLite database in tmp_path, upgraded to head."""
+"""Fixtures: a real database upgraded to head — SQLite and PostgreSQL (tests/conftest.py)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ def sqlite_url(path: Path) -> str:
 
 
 @pytest.fixture
-def db(tmp_path: Path) -> Iterator[Database]:
-    database = Database(sqlite_url(tmp_path / "data" / "shieldcare.db"))
+def db(database_url: str) -> Iterator[Database]:
+    database = Database(database_url)
     database.upgrade()
     yield database
     database.dispose()

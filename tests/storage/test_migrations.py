@@ -31,8 +31,8 @@ def _revision(db: Database) -> str | None:
         return MigrationContext.configure(c).get_current_revision()
 
 
-def test_upgrade_downgrade_upgrade(tmp_path: Path) -> None:
-    db = Database(f"sqlite:///{tmp_path / 'm.db'}")
+def test_upgrade_downgrade_upgrade(database_url: str) -> None:
+    db = Database(database_url)
     try:
         assert _tables(db) == set()
         db.upgrade()
@@ -93,6 +93,8 @@ def test_alembic_cli_reads_the_environment_url(tmp_path: Path) -> None:
 
 
 def test_sqlite_pragmas(db: Database) -> None:
+    if not db.is_sqlite:
+        pytest.skip("SQLite only")
     with db.engine.connect() as c:
         assert c.execute(text("PRAGMA journal_mode")).scalar() == "wal"
         assert c.execute(text("PRAGMA foreign_keys")).scalar() == 1
@@ -101,6 +103,8 @@ def test_sqlite_pragmas(db: Database) -> None:
 
 
 def test_foreign_keys_are_off_while_migrating_and_on_after(db: Database) -> None:
+    if not db.is_sqlite:
+        pytest.skip("SQLite only")
     with db.migration_connection() as c:
         assert c.execute(text("PRAGMA foreign_keys")).scalar() == 0
     with db.engine.connect() as c:
@@ -108,6 +112,8 @@ def test_foreign_keys_are_off_while_migrating_and_on_after(db: Database) -> None
 
 
 def test_a_migration_that_breaks_foreign_keys_is_rolled_back(db: Database) -> None:
+    if not db.is_sqlite:
+        pytest.skip("SQLite only")
     with pytest.raises(RuntimeError, match="broke foreign keys"), db.migration_connection() as c:
         c.execute(text("INSERT INTO auth_sessions (token_hash, user_id, csrf_token, created_at,"
                        " expires_at) VALUES ('h', 42, 'c', '2025-01-01', '2025-01-02')"))
