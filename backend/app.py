@@ -44,6 +44,7 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
         live_routes,
         patient_routes,
         settings_routes,
+        training_routes,
         users_routes,
     )
     from backend.api.idempotency import IdempotencyCache
@@ -98,6 +99,7 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
         board_routes,
         settings_routes,
         event_routes,
+        training_routes,
         live_routes,
     )
     for module in routers:

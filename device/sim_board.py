@@ -56,6 +56,8 @@ class SimBoard:
         self._superseded = 0
         self._silent = 0
         self._sent = 0
+        self._cut = False
+        self._losses = 0
 
     # -- the Board interface -----------------------------------------------------------------
     def connect(self) -> None:
@@ -73,6 +75,10 @@ class SimBoard:
     def write(self, cmd: CommandFrame) -> None:
         """Apply ``cmd`` (the vent command while control is off) for one board cycle."""
         self._require_connected()
+        if self._cut:  # the cable is pulled: nothing reaches the board, which runs on alone
+            self._cycle(self.board_time_us)
+            self._latest = None  # … and nothing comes back
+            return
         out = cmd if not self._needs_ack else vent_command(cmd.seq, cmd.estop)
         asked = self._ack_requested
         if asked != out.ack_faults:  # ACK_FAULTS goes out only for acknowledge()
@@ -122,6 +128,7 @@ class SimBoard:
             frames_superseded=self._superseded,
             last_frame_age_s=time.monotonic() - self._last_frame_t,
             silent_cycles=self._silent,
+            link_losses=self._losses,
             commands_sent=self._sent,
         )
 
@@ -145,6 +152,43 @@ class SimBoard:
         self._require_connected()
         for _ in range(cycles):
             self._cycle(self.board_time_us)
+
+    def cut_link(self) -> None:
+        """Training: the cable is pulled. No frame comes back, the board's deadman makes it
+        safe, and the link counts as lost (control is off until acknowledged again)."""
+        if not self._cut:
+            self._cut = True
+            self._losses += 1
+            self._needs_ack = True
+            self._events.add("link_lost", "simulated link cut: no frames from the board")
+
+    def restore_link(self) -> None:
+        """Training: the cable is back; control stays off until a person acknowledges."""
+        if self._cut:
+            self._cut = False
+            self._events.add("reconnected", "simulated link back: control off until ack")
+
+    def repair(self) -> None:
+        """Training: a technician fixes what a scenario broke — every sensor reads again, no
+        cylinder leaks, the supply is nominal, the cable is in. The body stays where it is."""
+        from device.sim.pneumatics import LEAK_TAU_S, SUPPLY_NOMINAL_KPA
+
+        plant = self.plant
+        for i in range(len(plant.true_force_n)):
+            plant.inject_sensor_fault(i, None)
+        for j in range(1, len(plant.cylinders) + 1):
+            plant.set_leak(j, LEAK_TAU_S)
+        plant.supply_kpa = SUPPLY_NOMINAL_KPA
+        self.restore_link()
+        self._events.add("board_info", "simulated faults repaired")
+
+    def replace_patient(self, patient: VirtualPatient, config: PlantConfig | None = None) -> None:
+        """Training: another body on the bed (only while the shield is stowed). The plant is
+        rebuilt; its clock goes on from where it was, so the board time never steps back."""
+        t = self.plant.t_s
+        self.plant = ShieldPlant(patient, config or self.plant.config)
+        self.plant.t_s = t
+        self._events.add("board_info", f"simulated patient now {patient.id}")
 
     # -- internals ---------------------------------------------------------------------------
     def _cycle(self, now_us: int) -> None:

@@ -48,6 +48,9 @@ class StateOut(BaseModel):
     target_n: float
     patient: str | None
     hatch_open: bool
+    training: dict[str, Any] | None = Field(
+        None, description="the training run (scenario, virtual patient, speed); null in "
+        "clinical use")
     fault: dict[str, Any] | None = Field(description="the latched fault: code, message, joint")
     board_connected: bool
     board_needs_ack: bool
@@ -66,7 +69,9 @@ class FitIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    patient: str = Field(min_length=1, max_length=64, description="the patient's identifier")
+    patient: str | None = Field(None, min_length=1, max_length=64,
+                                description="the patient's identifier (required, except in "
+                                "training mode: then the virtual patient)")
     strategy: Strategy | None = Field(None, description="cic, avic or favic; default: settings")
     target_n: float = Field(6.0, ge=3.0, le=8.0, allow_inf_nan=False,
                             description="target contact force, N (3–8; at most the ceiling "
@@ -93,6 +98,7 @@ def state_out(snap: Snapshot) -> dict[str, Any]:
         "state": snap.state, "step": snap.step, "available": list(snap.available),
         "joint": snap.joint, "joint_phase": list(snap.joint_phase), "strategy": snap.strategy,
         "target_n": snap.target_n, "patient": snap.patient, "hatch_open": snap.hatch_open,
+        "training": snap.training,
         "fault": snap.fault, "board_connected": snap.board_connected,
         "board_needs_ack": snap.board_needs_ack, "supply_kpa": supply,
     }
@@ -196,12 +202,22 @@ async def cmd_fit(
     except ValueError as exc:
         raise Problem(422, f"{exc} (with the {loop.config.limits.ceiling_n:g} N force "
                       "ceiling)") from None
-    patient = await asyncio.to_thread(_find_patient, request, body.patient)
-    args: dict[str, Any] = {"patient": body.patient, "target_n": target}
+    training = loop.snapshot.training
+    args: dict[str, Any] = {"target_n": target}
+    if training is not None:  # a virtual patient on the simulator: no clinical record
+        args["patient"] = training["patient"]
+        if body.strategy is None and training.get("strategy"):
+            args["strategy"] = training["strategy"]
+    else:
+        if body.patient is None:
+            raise Problem(422, "patient: choose the patient to fit", errors=[
+                {"field": "patient", "message": "required"}])
+        patient = await asyncio.to_thread(_find_patient, request, body.patient)
+        args["patient"] = patient["identifier"]
+        if patient.get("bmi") is not None:
+            args["bmi"] = patient["bmi"]
     if body.strategy is not None:
         args["strategy"] = body.strategy.value
-    if patient.get("bmi") is not None:
-        args["bmi"] = patient["bmi"]
     return await run_command(request, principal, "fit", args, idem)
 
 

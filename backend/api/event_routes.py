@@ -26,7 +26,7 @@ POLL_S = 0.02  #: how often the server looks for new events (the client does not
 KEEPALIVE_S = 15.0
 BED_KINDS = ("raised", "fitted", "retracted", "fault")
 KINDS = (*BED_KINDS, "state", "trip", "sequencer", "board", "command", "refused", "hatch", "loop",
-         "session_start", "session_end")
+         "session_start", "session_end", "training", "scenario")
 
 
 def event_dict(ev: LoopEvent) -> dict[str, Any]:

@@ -38,13 +38,14 @@ from typing import Any, NamedTuple
 from backend.control.fuzzy_fast import FastFuzzy
 from backend.control.params import ControlParams, Strategy
 from backend.control.safety import CycleInput, SafetyLimits, SafetySupervisor
-from backend.control.sequencer import FitSequencer, JointPhase, Phase
+from backend.control.sequencer import DT_S, FitSequencer, JointPhase, Phase
 from backend.experiments.run import expected_contact_deg, shared_fuzzy
 from backend.service import priority
 from backend.service.requests import LoopReply, LoopRequest
 from backend.service.ring import Ring
 from backend.service.states import LATCHED, Command, Event, Refused, State, StateMachine
 from backend.service.timing import GC_WATCH, Deadlines, GcPacer
+from backend.service.training import Scenario, Step, TrainingRun
 from device.board import Board, BoardInfo, LinkStats
 from device.frames import (
     ALL_JOINTS_MASK,
@@ -56,6 +57,8 @@ from device.frames import (
     SensorFrame,
     Status,
 )
+from device.sim.patients import VirtualPatient
+from device.sim_board import SimBoard
 
 log = logging.getLogger("shieldcare.loop")
 
@@ -131,6 +134,7 @@ class Snapshot:
     strategy: str = "favic"
     target_n: float = 6.0
     patient: str | None = None
+    training: dict[str, Any] | None = None  #: the training run, None in clinical use
     hatch_open: bool = False
     fault: dict[str, Any] | None = None  #: the latched fault: code, message, joint, t
     trips: tuple[dict[str, Any], ...] = ()
@@ -206,6 +210,10 @@ class ControlLoop:
         self._session_count = 0
         self._session_flags: set[str] = set()  #: fitted, aborted, fault
         self._session_end_at: float | None = None  #: a fault's tail: end the session then
+        self._training: TrainingRun | None = None
+        self._default_patient: VirtualPatient | None = (
+            board.plant.patient if isinstance(board, SimBoard) else None
+        )
         self._target_n = self.config.params.sequencer.target_n
         self._strategy = self.config.params.strategy
         self._cycle = CycleInput(None)
@@ -252,6 +260,12 @@ class ControlLoop:
             return
         self._requests.put(request)
 
+    def _loop_t(self) -> float:
+        """The loop's time (s): DT_S per cycle. The controller, the supervisor and the
+        simulated plant all step by DT_S a cycle, so this — not the wall clock — is their time
+        (it stays theirs when training runs the loop faster than real time)."""
+        return self._n * DT_S
+
     # -- the thread ----------------------------------------------------------------------------
     def _run(self) -> None:
         self.scheduling = priority.promote(self.config.realtime)
@@ -281,7 +295,7 @@ class ControlLoop:
         self.board.write(CommandFrame(VALVE_MIN_V, ALL_JOINTS_MASK, 0, estop, self._cmd_seq))
 
     def _cycle_once(self, late: bool) -> None:
-        now = self._clock() - self._t0
+        now = self._loop_t()
         self._n += 1
         board = self.board
         frame = board.read_latest()
@@ -301,6 +315,8 @@ class ControlLoop:
             self._supervise(frame, late, now)
         self._take_requests(now)
         self._progress(now)
+        if self._training is not None:
+            self._training_tick(now)
         self._write(now)
         if self._after_write:
             written = time.monotonic()
@@ -365,7 +381,7 @@ class ControlLoop:
 
     def _latch(self, code: str, message: str, joint: int | None, source: str) -> None:
         """Latch FAULT (ESTOP stays ESTOP), vent, and answer a reset that was waiting."""
-        now = self._clock() - self._t0
+        now = self._loop_t()
         if self._fault is None or self._sm.state not in (State.FAULT, State.ESTOP):
             self._fault = {"code": code, "message": message, "joint": joint, "t_s": now,
                            "time": _now_iso(), "source": source}
@@ -417,6 +433,8 @@ class ControlLoop:
             return LoopReply(True, sm.state.value, data={"hatch_open": self._hatch_open()})
         if kind == "config":
             return self._configure(req)
+        if kind == "training":
+            return self._train(req, now)
         try:
             cmd = Command(kind)
         except ValueError:
@@ -472,7 +490,7 @@ class ControlLoop:
                 taken.append(req)
         if not taken:
             return
-        now = self._clock() - self._t0
+        now = self._loop_t()
         for req in taken:
             self._estop(req, now)
         if not self._started:  # the start-up handshake owns the wire: the next cycle sends it
@@ -548,6 +566,61 @@ class ControlLoop:
         return LoopReply(True, self._sm.state.value,
                          data={"target_n": target, "strategy": params.strategy.value})
 
+    # -- training on the simulator (backend/service/training.py) -----------------------------
+    def _train(self, req: LoopRequest, now: float) -> LoopReply:
+        state = self._sm.state
+        board = self.board
+        if not isinstance(board, SimBoard):
+            return LoopReply(False, state.value, "training needs the simulator board; this "
+                             "service drives the real shield")
+        if req.args.get("action") == "repair":  # any state: what the scenario broke is fixed
+            if self._training is None:
+                return LoopReply(False, state.value, "not in training mode")
+            self._training.stop_script()
+            board.repair()
+            self._emit("training", req.source, "the scenario's faults were repaired",
+                       {"active": True, "repaired": True, **self._training.info()})
+            return LoopReply(True, state.value, data={"training": self._training.info()})
+        if state is not State.STOWED or self._session:
+            return LoopReply(False, state.value, "training can start or stop only while the "
+                             "shield is stowed (reset a fault first; POST /training/repair "
+                             "fixes what the scenario broke)")
+        if req.args.get("action") == "stop":
+            run = self._training
+            self._training = None
+            self.timing.period_s = self.config.period_s
+            board.restore_link()
+            if self._default_patient is not None:  # and every injected fault is gone
+                board.replace_patient(self._default_patient)
+                self.config.sim_bmi = self._default_patient.bmi
+            self._emit("training", req.source, "training mode ended",
+                       {"active": False, **(run.info() if run else {})})
+            return LoopReply(True, state.value, data={"training": None})
+        scenario: Scenario = req.args["scenario"]
+        patient: VirtualPatient = req.args["patient"]
+        speed = float(req.args.get("speed", 1.0))
+        run = TrainingRun(scenario, patient, speed, req.args.get("strategy"), self.events.head)
+        board.restore_link()
+        board.replace_patient(patient)
+        run.setup(board)
+        self.config.sim_bmi = patient.bmi
+        self.timing.period_s = self.config.period_s / speed
+        self._training = run
+        self._emit("training", req.source, f"training: {scenario.title} on {patient.id}"
+                   f" at ×{speed:g}", {"active": True, **run.info()})
+        return LoopReply(True, state.value, data={"training": run.info()})
+
+    def _training_tick(self, now: float) -> None:
+        run = self._training
+        if run is None or not isinstance(self.board, SimBoard):
+            return
+
+        def fired(step: Step, t_s: float) -> None:
+            self._emit("scenario", "scenario", step.text, {"action": step.action,
+                                                             **step.args})
+
+        run.tick(now, self.board, fired)
+
     # -- the fitting session (what the recorder stores) ---------------------------------------
     def _begin_session(self, req: LoopRequest, params: ControlParams, target: float) -> None:
         if self._session:
@@ -563,7 +636,9 @@ class ControlLoop:
             "params": params.model_dump(mode="json"),
             "limits": dataclasses.asdict(self.config.limits),
             "board_kind": info.kind if info else None, "board_id": info.board_id if info else None,
-            "training": bool(req.args.get("training", False)), "operator": req.source,
+            "training": self._training is not None, "operator": req.source,
+            "virtual_patient": self._training.patient.id if self._training else None,
+            "scenario": self._training.scenario.id if self._training else None,
             "first_sample": self._n,
         })
 
@@ -621,6 +696,11 @@ class ControlLoop:
             return
         if after is not before:
             self._session_progress(before, after, trigger, now)
+            if self._training is not None:
+                if after is State.FITTING:
+                    self._training.anchor("fit", now)
+                elif after is State.FITTED:
+                    self._training.anchor("fitted", now)
             self._emit("state", source, f"{before.value} → {after.value}",
                        {"from": before.value, "to": after.value, "trigger": str(trigger)})
             bed = {State.RAISED: "raised", State.FITTED: "fitted", State.STOWED: "retracted",
@@ -719,6 +799,7 @@ class ControlLoop:
             strategy=self._strategy.value,
             target_n=self._target_n,
             patient=self._patient,
+            training=self._training.info() if self._training is not None else None,
             hatch_open=self._hatch_open(),
             fault=dict(self._fault) if self._fault else None,
             board_connected=bool(link and link.connected),
@@ -726,13 +807,13 @@ class ControlLoop:
             board_status=f.status if f else 0,
             board_faults=f.faults if f else 0,
             supply_kpa=f.supply_kpa if f else math.nan,
-            t_s=self._clock() - self._t0,
+            t_s=self._loop_t(),
             cycles=self._n,
         )
 
     def _emit(self, kind: str, source: str, message: str, data: dict[str, Any]) -> None:
         self.events.push(LoopEvent(
-            self.events.head, round(self._clock() - self._t0, 4), _now_iso(), kind,
+            self.events.head, round(self._loop_t(), 4), _now_iso(), kind,
             self._sm.state.value, source, message, data,
         ))
 
