@@ -41,8 +41,10 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
         command_routes,
         event_routes,
         health_routes,
+        history_routes,
         live_routes,
         patient_routes,
+        session_routes,
         settings_routes,
         training_routes,
         users_routes,
@@ -67,15 +69,11 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
         app.state.runtime = runtime
         app.state.loop = runtime.loop
         runtime.start()
-        drain = asyncio.create_task(runtime.drain_events_forever())
         log.info("ShieldCare serving on %s board; data in %s", settings.board, settings.data_dir)
         try:
             yield
         finally:
-            drain.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await drain
-            runtime.stop()
+            await asyncio.to_thread(runtime.stop)
             db.dispose()
 
     app = FastAPI(
@@ -96,6 +94,8 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
         users_routes,
         command_routes,
         patient_routes,
+        history_routes,
+        session_routes,
         board_routes,
         settings_routes,
         event_routes,
@@ -103,7 +103,7 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
         live_routes,
     )
     for module in routers:
-        app.include_router(module.router, prefix=API_PREFIX)
+        app.include_router(module.router, prefix=API_PREFIX, responses=problems.ERROR_RESPONSES)
     openapi_roles.install(app, [(API_PREFIX, m.router) for m in routers])
     if settings.cors_origins:
         app.add_middleware(

@@ -14,6 +14,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ConfigDict
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("shieldcare.api")
@@ -32,6 +33,28 @@ _TITLES = {
     429: "Too many attempts",
     500: "Internal error",
     503: "Service unavailable",
+}
+
+
+class ProblemDoc(BaseModel):
+    """An error answer (RFC 9457) as documented in the OpenAPI document."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+
+
+#: the error answers every operation may give, documented on every route
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    code: {"model": ProblemDoc, "description": _d,
+           "content": {MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/ProblemDoc"}}}}
+    for code, _d in ((400, "bad request"), (401, "not signed in"), (403, "not allowed"),
+                     (404, "not found"), (409, "not possible now"), (413, "too large"),
+                     (422, "invalid input"), (429, "too many attempts"),
+                     (503, "the control loop is not available"))
 }
 
 

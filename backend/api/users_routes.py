@@ -25,7 +25,7 @@ router = APIRouter()
 
 RoleName = Literal["viewer", "caregiver", "supervisor", "admin"]
 Name = Annotated[str, Field(min_length=1, max_length=NAME_MAX, pattern=users.NAME_PATTERN)]
-Password = Annotated[str, Field(min_length=1, max_length=passwords.MAX_LENGTH)]
+Password = Annotated[str, Field(min_length=passwords.MIN_LENGTH, max_length=passwords.MAX_LENGTH)]
 ItemId = Annotated[int, Path(ge=1, le=2**63 - 1)]
 _admins_lock = threading.Lock()  # "the last enabled admin" is checked and changed under it
 
