@@ -46,7 +46,7 @@ def test_no_server_error_and_answers_match_the_schema(service: str, auth: dict[s
     schema = schemathesis.openapi.from_url(f"{service}/openapi.json")
     checked = 0
     for result in schema.get_all_operations():
-        op = result.ok()
+        op = result.ok()  # type: ignore[union-attr]  # an invalid operation raises here
         if (op.method.upper(), op.path) in EXCLUDED:
             continue
 
