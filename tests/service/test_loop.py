@@ -180,3 +180,42 @@ def test_samples_carry_nan_not_zero_for_a_dead_sensor(loop: ControlLoop) -> None
     wait_state(loop, "fault", 1.0)
     latest = loop.samples.latest()
     assert latest is not None and math.isnan(latest.force_n[2])
+
+
+class _BreakingBoard(SimBoard):
+    """A board whose reads raise once ``broken`` is set: a bug inside the loop's cycle."""
+
+    broken = False
+
+    def read_latest(self):  # type: ignore[no-untyped-def]
+        if self.broken:
+            raise RuntimeError("simulated bug")
+        return super().read_latest()
+
+
+def test_a_crashing_loop_leaves_the_shield_venting_and_says_so() -> None:
+    patient = get_patient("person1")
+    board = _BreakingBoard(patient, PlantConfig(seed=0))
+    lp = ControlLoop(board, LoopConfig(sim_bmi=patient.bmi))
+    lp.start()
+    try:
+        cmd(lp, "hatch", open=True)
+        cmd(lp, "raise")
+        wait_state(lp, "raised", 5.0)
+        cmd(lp, "fit", target_n=6.0)
+        time.sleep(1.0)
+        board.broken = True
+        end = time.monotonic() + 2.0
+        while lp.alive and time.monotonic() < end:
+            time.sleep(0.01)
+        assert not lp.alive
+        assert lp.error is not None and "simulated bug" in lp.error
+        applied = board.applied
+        assert applied.valve_v == 0.0 and applied.solenoid_mask == 0b1111  # the vent command
+        assert lp.snapshot.state == "fault"
+        req = LoopRequest("raise", source="user:test")
+        lp.submit(req)
+        reply = req.wait(0.5)
+        assert reply is not None and not reply.ok and "simulated bug" in reply.reason
+    finally:
+        lp.stop()
