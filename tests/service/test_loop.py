@@ -14,7 +14,7 @@ import pytest
 
 from backend.service.loop import ControlLoop, LoopConfig
 from backend.service.requests import LoopReply, LoopRequest
-from device.frames import Status
+from device.frames import SensorFrame, Status
 from device.sim.patients import get_patient
 from device.sim.plant import PlantConfig
 from device.sim_board import SimBoard
@@ -187,7 +187,7 @@ class _BreakingBoard(SimBoard):
 
     broken = False
 
-    def read_latest(self):  # type: ignore[no-untyped-def]
+    def read_latest(self) -> SensorFrame | None:
         if self.broken:
             raise RuntimeError("simulated bug")
         return super().read_latest()
