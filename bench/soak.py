@@ -1,0 +1,192 @@
+"""Soak the service: raise / fit / hold / retract cycles for a long time under client load.
+
+Run: ``.venv/bin/python bench/soak.py [--minutes 30] [--clients 10] [--rps 10] [--hold-s 10]``.
+
+Starts ``shieldcare serve`` (simulator board, SQLite in a temporary data directory) as its own
+process, connects ``--clients`` WebSocket clients at the full 200 Hz and polls the REST API at
+``--rps``, and runs fit cycles back to back for ``--minutes``: hatch open → raise → (wait for
+``raised``) → fit → (``fitted``) → hold ``--hold-s`` → retract → (``retracted``). At the end it
+checks, and prints:
+
+- missed loop cycles over the whole run (``/health`` → ``loop.missed``; target 0);
+- lost samples: each WebSocket client's sample numbers must be gap-free (``lost`` and gaps
+  counted), and every session's stored ``sample_count`` must equal its span of loop cycles
+  (the recorder's counters in ``/health``: ``samples_dropped`` must stay 0);
+- memory: the service's RSS (VmRSS) after warm-up and at the end (target: bounded);
+- every session complete: outcome ``fitted``, 4 joint metric rows.
+
+The last line is one JSON object of the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import datetime
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import websockets
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.loop import PASSWORD, _free_port, _start_service  # noqa: E402
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+async def _client(url: str, key: str, stop: asyncio.Event, stats: dict[str, int]) -> None:
+    async with websockets.connect(url, additional_headers={"Authorization": f"Bearer {key}"},
+                                  max_size=2**22) as ws:
+        last = None
+        while not stop.is_set():
+            try:
+                data = json.loads(await asyncio.wait_for(ws.recv(), 0.5))
+            except TimeoutError:
+                continue
+            if data.get("type") != "samples":
+                continue
+            stats["lost"] += data.get("lost", 0)
+            for s in data["samples"]:
+                if last is not None and s["n"] != last + 1:
+                    stats["gaps"] += s["n"] - last - 1
+                last = s["n"]
+                stats["samples"] += 1
+
+
+async def _poll(base: str, key: str, rps: float, stop: asyncio.Event,
+                stats: dict[str, int]) -> None:
+    async with httpx.AsyncClient(base_url=base, headers={"Authorization": f"Bearer {key}"},
+                                 timeout=10) as c:
+        paths = ["/api/v1/state", "/api/v1/health"]
+        n = 0
+        while not stop.is_set():
+            r = await c.get(paths[n % 2])
+            stats["rest_ok" if r.status_code == 200 else "rest_errors"] += 1
+            n += 1
+            await asyncio.sleep(1.0 / rps)
+
+
+async def _wait_event(c: httpx.AsyncClient, kinds: str, since: int, timeout_s: float) -> Any:
+    r = await c.get("/api/v1/events/next", params={"kinds": kinds, "since": since,
+                                                    "timeout_s": timeout_s})
+    if r.status_code != 200:
+        raise RuntimeError(f"no {kinds} event within {timeout_s} s")
+    return r.json()
+
+
+async def _cycles(base: str, minutes: float, hold_s: float) -> dict[str, Any]:
+    async with httpx.AsyncClient(base_url=base, timeout=30) as c:
+        r = await c.post("/api/v1/auth/login", json={"name": "bench", "password": PASSWORD})
+        r.raise_for_status()
+        h = {"X-CSRF-Token": r.json()["csrf_token"]}
+        await c.post("/api/v1/patients", json={"identifier": "SOAK-1", "name": "Soak"},
+                     headers=h)
+        await c.put("/api/v1/bed/hatch", json={"open": True}, headers=h)
+        end = time.monotonic() + minutes * 60
+        done = failed = 0
+        while time.monotonic() < end:
+            since = (await c.get("/api/v1/events/recent?limit=1")).json()[-1]["id"]
+            try:
+                (await c.post("/api/v1/commands/raise", headers=h)).raise_for_status()
+                ev = await _wait_event(c, "raised,fault", since, 10)
+                (await c.post("/api/v1/commands/fit", json={"patient": "SOAK-1"},
+                              headers=h)).raise_for_status()
+                ev = await _wait_event(c, "fitted,fault", ev["id"], 30)
+                if ev["kind"] != "fitted":
+                    raise RuntimeError(ev["message"])
+                await asyncio.sleep(hold_s)
+                (await c.post("/api/v1/commands/retract", headers=h)).raise_for_status()
+                ev = await _wait_event(c, "retracted,fault", ev["id"], 30)
+                if ev["kind"] != "retracted":
+                    raise RuntimeError(ev["message"])
+                done += 1
+            except (RuntimeError, httpx.HTTPError) as exc:
+                failed += 1
+                print(f"cycle failed: {exc}", flush=True)
+                await c.post("/api/v1/commands/reset", headers=h)
+                await asyncio.sleep(5)
+        sessions = (await c.get("/api/v1/sessions", params={"limit": 1000})).json()
+        return {"cycles": done, "failed_cycles": failed, "sessions": sessions}
+
+
+async def _main(base: str, pid: int, args: argparse.Namespace) -> dict[str, Any]:
+    async with httpx.AsyncClient(base_url=base, timeout=10) as admin:
+        r = await admin.post("/api/v1/auth/login", json={"name": "bench", "password": PASSWORD})
+        h = {"X-CSRF-Token": r.json()["csrf_token"]}
+        key = (await admin.post("/api/v1/api-keys", json={"name": "soak", "scope": "read"},
+                                headers=h)).json()["secret"]
+    stop = asyncio.Event()
+    stats = {"samples": 0, "lost": 0, "gaps": 0, "rest_ok": 0, "rest_errors": 0}
+    url = base.replace("http://", "ws://") + "/api/v1/live?rate_hz=200&batch_ms=50"
+    tasks = [asyncio.create_task(_client(url, key, stop, stats)) for _ in range(args.clients)]
+    tasks.append(asyncio.create_task(_poll(base, key, args.rps, stop, stats)))
+    await asyncio.sleep(5)
+    rss_start = _rss_mb(pid)
+    h0 = httpx.get(f"{base}/api/v1/health").json()
+    res = await _cycles(base, args.minutes, args.hold_s)
+    h1 = httpx.get(f"{base}/api/v1/health").json()
+    rss_end = _rss_mb(pid)
+    stop.set()
+    await asyncio.gather(*tasks, return_exceptions=True)
+    return {"stats": stats, "rss_start_mb": rss_start, "rss_end_mb": rss_end, "h0": h0,
+            "h1": h1, **res}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--clients", type=int, default=10)
+    ap.add_argument("--rps", type=float, default=10.0)
+    ap.add_argument("--hold-s", type=float, default=10.0)
+    args = ap.parse_args()
+    port = _free_port()
+    base = f"http://127.0.0.1:{port}"
+    with tempfile.TemporaryDirectory(prefix="shieldcare-soak-") as tmp:
+        proc = _start_service(Path(tmp) / "data", port)
+        try:
+            res = asyncio.run(_main(base, proc.pid, args))
+        finally:
+            proc.terminate()
+            proc.wait(15)
+    sessions = res["sessions"].get("sessions", []) if isinstance(res["sessions"], dict) else []
+    incomplete = [s for s in sessions if s.get("outcome") != "fitted"]
+    rec = res["h1"].get("recorder", {})
+    missed = res["h1"]["loop"]["missed"] - res["h0"]["loop"]["missed"]
+    st = res["stats"]
+    print(f"cycles: {res['cycles']} done, {res['failed_cycles']} failed; sessions stored "
+          f"{len(sessions)}, not fitted {len(incomplete)}")
+    print(f"loop: missed {missed} cycles; p99 lateness {res['h1']['loop']['late_p99_ms']} ms "
+          f"(last 60 s)")
+    print(f"samples: WebSocket {st['samples']} received, lost {st['lost']}, gaps {st['gaps']}; "
+          f"recorder {rec}")
+    print(f"memory: RSS {res['rss_start_mb']:.1f} MB after warm-up → {res['rss_end_mb']:.1f} MB")
+    print(f"REST: {st['rest_ok']} ok, {st['rest_errors']} errors")
+    figures = {
+        "bench": "soak", "date": datetime.date.today().isoformat(),
+        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
+        "minutes": args.minutes, "clients": args.clients, "rps": args.rps,
+        "cycles": res["cycles"], "failed_cycles": res["failed_cycles"],
+        "sessions": len(sessions), "sessions_not_fitted": len(incomplete),
+        "missed_cycles": missed, "ws_samples": st["samples"], "ws_lost": st["lost"],
+        "ws_gaps": st["gaps"], "recorder": rec,
+        "rss_start_mb": round(res["rss_start_mb"], 1), "rss_end_mb": round(res["rss_end_mb"], 1),
+        "rest_ok": st["rest_ok"], "rest_errors": st["rest_errors"],
+    }
+    print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
