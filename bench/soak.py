@@ -36,7 +36,7 @@ import httpx
 import websockets
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.loop import PASSWORD, _free_port, _start_service  # noqa: E402
+from bench.loop import PASSWORD, _free_port, _start_service
 
 
 def _rss_mb(pid: int) -> float:
