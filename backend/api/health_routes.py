@@ -46,6 +46,14 @@ def health(request: Request) -> dict[str, Any]:
             problems.append("the control box is not connected")
         if snap.fault:
             problems.append(f"fault latched: {snap.fault['message']}")
+    runtime = getattr(request.app.state, "runtime", None)
+    recorder = runtime.recorder.stats() if runtime is not None else {"running": False}
+    if runtime is not None and not recorder["running"]:
+        problems.append("the session recorder is not running")
+    if recorder.get("failing"):
+        problems.append(f"the session recorder cannot write to the database "
+                        f"({recorder['last_error']}); {recorder['samples_buffered']} samples "
+                        "kept in memory")
     audit = getattr(request.app.state, "audit", None)
     audit_failures = getattr(audit, "failures", 0)
     if audit_failures:
@@ -60,4 +68,5 @@ def health(request: Request) -> dict[str, Any]:
         "loop": loop_info,
         "board_kind_setting": request.app.state.settings.board,
         "live": dict(LIVE_STATS),
+        "recorder": recorder,
     }

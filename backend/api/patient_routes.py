@@ -1,4 +1,5 @@
-"""Patients: everyone signed in reads; a supervisor adds and edits (issue 4's roles)."""
+"""Patients: everyone signed in reads and searches; a supervisor adds and edits (issue 4's roles).
+Soft delete, export and trend: backend/api/history_routes.py."""
 
 from __future__ import annotations
 
@@ -45,15 +46,19 @@ class PatientPatch(BaseModel):
     target_n: float | None = Field(None, ge=3, le=8, allow_inf_nan=False)
 
 
-@router.get("/patients", summary="Patients (not deleted), by identifier")
+@router.get("/patients", summary="Patients by identifier; search with q")
 async def list_patients(
     request: Request,
     principal: Viewer,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0)] = 0,
+    q: Annotated[str | None, Query(max_length=200, description="text in the identifier, "
+                                   "name or bed (case ignored)")] = None,
+    include_deleted: Annotated[bool, Query(description="also soft-deleted patients")] = False,
 ) -> list[dict[str, Any]]:
     return await asyncio.to_thread(repo.list_patients, request.app.state.db, limit=limit,
-                                   offset=offset)
+                                   offset=offset, q=(q or "").strip() or None,
+                                   include_deleted=include_deleted)
 
 
 @router.post("/patients", status_code=201, summary="Add a patient (supervisor)")

@@ -1,36 +1,27 @@
-"""What the service runs: the board from the settings, the control loop, the audit of its events.
+"""What the service runs: the board from the settings, the control loop, and the recorder.
 
-:class:`Runtime` is built by the app's lifespan. ``drain_events_forever()`` is an asyncio task
-that copies the loop's events into the audit trail (in a worker thread, batched), so the loop
-never touches the database.
+:class:`Runtime` is built by the app's lifespan. The recorder thread
+(backend/service/recorder.py) stores the fitting sessions and their samples and copies the
+loop's events into the audit trail (batched, linked to their session), so the loop never
+touches the database.
 """
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import os
 import threading
 
-from backend.service.loop import ControlLoop, LoopConfig, LoopEvent
+from backend.service.loop import ControlLoop, LoopConfig
+from backend.service.recorder import Recorder, actor_kind
 from backend.settings import Settings
 from backend.storage.audit import AuditLog
 from device.board import Board, make_board
 
 log = logging.getLogger("shieldcare.runtime")
+#: the loop's event kinds copied to the audit trail (the recorder adds session_start/_end)
 AUDITED = frozenset({"state", "fault", "trip", "board", "sequencer", "loop"})
-DRAIN_PERIOD_S = 0.1
-
-
-def actor_kind(source: str) -> str:
-    """The audit's actor kind for a loop event's source."""
-    if source.startswith("user:"):
-        return "user"
-    if source.startswith("key:"):
-        return "api_key"
-    if source in ("safety", "board"):
-        return source
-    return "system"
+__all__ = ["AUDITED", "Runtime", "actor_kind"]
 
 
 class Runtime:
@@ -67,14 +58,20 @@ class Runtime:
                 realtime=settings.loop_realtime,
             ),
         )
-        self._cursor = 0
+        self.recorder = Recorder(audit.db, self.loop.samples, self.loop.events, audited=AUDITED)
 
     def start(self) -> None:
-        """Connect the board and start the loop thread (raises BoardError); then lower the
+        """Mark the sessions a dead process left open ``interrupted``; connect the board and
+        start the loop thread (raises BoardError) and the recorder; then lower the
         calling thread's priority (``settings.web_nice``) — the web side's event loop, whose
         worker threads inherit it — so that on a busy machine the scheduler wakes the control
         loop first. Lowering a priority needs no privilege; the loop keeps the process's own."""
+        try:
+            self.recorder.recover()
+        except Exception:  # not fatal: they are marked at the next start
+            log.exception("could not mark the sessions left open as interrupted")
         self.loop.start()
+        self.recorder.start()
         nice = self.settings.web_nice
         if nice > 0 and hasattr(os, "setpriority"):
             try:
@@ -84,33 +81,7 @@ class Runtime:
                 log.warning("could not lower the web threads' priority: %s", exc)
 
     def stop(self) -> None:
-        """Stop and join the loop; the board is left in its safe state."""
+        """Stop and join the loop (the board is left in its safe state), then the recorder,
+        which writes what is left."""
         self.loop.stop()
-        self.drain_once()
-
-    def drain_once(self) -> int:
-        """Copy new loop events into the audit trail (blocking; a worker thread). Returns how
-        many were recorded."""
-        events, self._cursor, lost = self.loop.events.read(self._cursor)
-        if lost:
-            self.audit.record("system", "events_lost", {"count": lost}, kind="system")
-        n = 0
-        for ev in events:
-            if ev.kind in AUDITED:
-                self._record(ev)
-                n += 1
-        return n
-
-    def _record(self, ev: LoopEvent) -> None:
-        detail = {"message": ev.message, "state": ev.state, "t_s": ev.t_s, "time": ev.wall,
-                  **ev.data}
-        self.audit.record(ev.source, ev.kind, detail, kind=actor_kind(ev.source))
-
-    async def drain_events_forever(self) -> None:
-        """The asyncio task: drain every DRAIN_PERIOD_S until cancelled."""
-        while True:
-            try:
-                await asyncio.to_thread(self.drain_once)
-            except Exception:  # the audit must not take the service down; it logs
-                log.exception("could not record loop events")
-            await asyncio.sleep(DRAIN_PERIOD_S)
+        self.recorder.stop()

@@ -60,6 +60,11 @@ class AuditLog:
         self._failures = 0
 
     @property
+    def db(self) -> Database:
+        """The database it writes to."""
+        return self._db
+
+    @property
     def failures(self) -> int:
         """How many events could not be written."""
         with self._lock:

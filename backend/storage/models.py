@@ -1,9 +1,9 @@
-"""The tables as SQLAlchemy 2 declarative models: users, API keys, login sessions, audit events.
+"""The tables as SQLAlchemy 2 declarative models: users, API keys, login sessions, audit events,
+patients, fitting sessions with their per-joint metrics and sample stream (docs/STORAGE.md).
 
 Times are stored in UTC and read back timezone-aware (:class:`UTCDateTime`). Constraint names
-follow :data:`NAMING_CONVENTION`, so Alembic (batch mode on SQLite) can find them again. Issue 5
-adds patients, fitting sessions (``fitting_sessions``) and samples in later migrations;
-``audit_events.session_id`` will then point at a fitting session.
+follow :data:`NAMING_CONVENTION`, so Alembic (batch mode on SQLite) can find them again.
+``audit_events.session_id`` points at the fitting session an event belongs to.
 """
 
 from __future__ import annotations
@@ -13,13 +13,16 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     Boolean,
     CheckConstraint,
     DateTime,
     Dialect,
     Float,
     ForeignKey,
+    Index,
     Integer,
+    LargeBinary,
     MetaData,
     String,
     TypeDecorator,
@@ -37,6 +40,7 @@ ROLES = ("viewer", "caregiver", "supervisor", "admin")
 SCOPES = ("operate", "read")
 ACTOR_KINDS = ("user", "api_key", "board", "system", "safety")
 NAME_MAX = 64  #: user and API key names
+OUTCOMES = ("fitted", "retracted", "aborted", "fault", "interrupted")
 HASH_LEN = 64  #: sha256 hex
 
 
@@ -142,8 +146,10 @@ class AuditEvent(Base):
     actor_kind: Mapped[str] = mapped_column(String(16))
     action: Mapped[str] = mapped_column(String(100), index=True)
     detail: Mapped[dict[str, Any] | None]
-    #: the fitting session (issue 5) the event belongs to, if any
-    session_id: Mapped[int | None] = mapped_column(Integer, index=True)
+    #: the fitting session the event belongs to, if any
+    session_id: Mapped[int | None] = mapped_column(
+        ForeignKey("fitting_sessions.id", ondelete="SET NULL"), index=True
+    )
 
 
 class Patient(Base):
@@ -185,3 +191,90 @@ class Patient(Base):
         if self.height_cm is None or self.weight_kg is None:
             return None
         return round(self.weight_kg / (self.height_cm / 100.0) ** 2, 1)
+
+
+class FittingSession(Base):
+    """One fit of the shield to a patient, from the fit command until the shield is stowed
+    again (or the fault's release is recorded). ``outcome`` is NULL while it is in progress.
+    ``loop_t0_s`` is the control loop's clock at the start: the stored samples' times minus it
+    are the seconds since the session started."""
+
+    __tablename__ = "fitting_sessions"
+    __table_args__ = (
+        CheckConstraint("outcome IS NULL OR " + _in("outcome", OUTCOMES), name="outcome"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    #: NULL for a training session on a virtual patient, or a patient not on record
+    patient_id: Mapped[int | None] = mapped_column(
+        ForeignKey("patients.id", ondelete="SET NULL"), index=True
+    )
+    #: the patient's identifier as the fit named it
+    patient: Mapped[str | None] = mapped_column(String(NAME_MAX), index=True)
+    operator: Mapped[str] = mapped_column(String(200))
+    strategy: Mapped[str] = mapped_column(String(16))
+    target_n: Mapped[float] = mapped_column(Float)
+    #: every controller parameter (ControlParams) and safety limit as they were
+    params: Mapped[dict[str, Any]]
+    limits: Mapped[dict[str, Any]]
+    board_kind: Mapped[str | None] = mapped_column(String(32))
+    board_id: Mapped[str | None] = mapped_column(String(64))
+    training: Mapped[bool] = mapped_column(Boolean, default=False)
+    started_at: Mapped[dt.datetime] = mapped_column(index=True)
+    ended_at: Mapped[dt.datetime | None]
+    outcome: Mapped[str | None] = mapped_column(String(16), index=True)
+    #: seconds from the start until all four joints were fitted; NULL if they never were
+    fit_time_s: Mapped[float | None] = mapped_column(Float)
+    sample_count: Mapped[int] = mapped_column(Integer, default=0)
+    loop_t0_s: Mapped[float] = mapped_column(Float)
+
+
+class JointMetric(Base):
+    """How one joint's fit went (backend/control/metrics.py; times in s since the session
+    started, forces in N). NULL where the figure was not reached (no contact, never settled)."""
+
+    __tablename__ = "joint_metrics"
+    __table_args__ = (
+        CheckConstraint("joint >= 1 AND joint <= 4", name="joint"),
+        Index("uq_joint_metrics_session_id_joint", "session_id", "joint", unique=True),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    session_id: Mapped[int] = mapped_column(
+        ForeignKey("fitting_sessions.id", ondelete="CASCADE")
+    )
+    joint: Mapped[int] = mapped_column(Integer)
+    move_start_s: Mapped[float | None] = mapped_column(Float)  #: the window the figures use
+    end_s: Mapped[float | None] = mapped_column(Float)
+    contacted: Mapped[bool] = mapped_column(Boolean, default=False)
+    contact_s: Mapped[float | None] = mapped_column(Float)
+    time_to_contact_s: Mapped[float | None] = mapped_column(Float)
+    steady_start_s: Mapped[float | None] = mapped_column(Float)
+    settling_time_s: Mapped[float | None] = mapped_column(Float)
+    rmse_n: Mapped[float | None] = mapped_column(Float)
+    rmse_contact_n: Mapped[float | None] = mapped_column(Float)
+    f_ss_n: Mapped[float | None] = mapped_column(Float)
+    f_max_n: Mapped[float | None] = mapped_column(Float)
+    overshoot_pct: Mapped[float | None] = mapped_column(Float)
+    peak_n: Mapped[float | None] = mapped_column(Float)
+    fit_time_s: Mapped[float | None] = mapped_column(Float)
+    steady_window_s: Mapped[float | None] = mapped_column(Float)
+
+
+class SampleChunk(Base):
+    """Consecutive 200 Hz samples of one session, packed (backend/storage/samples.py): one row
+    per recorder write (~50 samples, 0.25 s), not one row per sample — docs/STORAGE.md."""
+
+    __tablename__ = "sample_chunks"
+    __table_args__ = (Index("ix_sample_chunks_session_id_first_n", "session_id", "first_n"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    session_id: Mapped[int] = mapped_column(
+        ForeignKey("fitting_sessions.id", ondelete="CASCADE")
+    )
+    first_n: Mapped[int] = mapped_column(BigInteger)  #: the loop cycle of the first sample
+    count: Mapped[int] = mapped_column(Integer)
+    t_first_s: Mapped[float] = mapped_column(Float)  #: loop clock of the first and last sample
+    t_last_s: Mapped[float] = mapped_column(Float)
+    layout: Mapped[int] = mapped_column(Integer)  #: the packing's version (samples.LAYOUT)
+    data: Mapped[bytes] = mapped_column(LargeBinary)

@@ -1,4 +1,4 @@
-"""Patients: create, read, update, list (issue 4's part; issue 5 adds search, delete, export).
+"""Patients: create, read, update, search, soft delete (the export: backend/storage/history.py).
 
 Plain functions over :class:`Database`; they return dicts (JSON-ready), never ORM objects, so
 no session outlives its call.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, or_, select
 from sqlalchemy.exc import IntegrityError
 
 from backend.storage.db import Database
@@ -32,20 +32,53 @@ def patient_dict(p: Patient) -> dict[str, Any]:
     }
 
 
-def find_patient(db: Database, identifier: str) -> dict[str, Any] | None:
+def find_patient(
+    db: Database, identifier: str, *, include_deleted: bool = False
+) -> dict[str, Any] | None:
     """The (not deleted) patient with this identifier, case ignored; None if there is none."""
+    query = select(Patient).where(Patient.identifier_key == identifier.lower())
+    if not include_deleted:
+        query = query.where(Patient.deleted_at.is_(None))
     with db.session() as s:
-        p = s.scalar(select(Patient).where(
-            Patient.identifier_key == identifier.lower(), Patient.deleted_at.is_(None)))
+        p = s.scalar(query)
         return patient_dict(p) if p is not None else None
 
 
-def list_patients(db: Database, *, limit: int = 100, offset: int = 0) -> list[dict[str, Any]]:
-    """Patients that are not deleted, by identifier."""
+def list_patients(
+    db: Database,
+    *,
+    limit: int = 100,
+    offset: int = 0,
+    q: str | None = None,
+    include_deleted: bool = False,
+) -> list[dict[str, Any]]:
+    """Patients by identifier: not deleted ones unless ``include_deleted``; with ``q``, those
+    whose identifier, name or bed contains it (case ignored)."""
+    query = select(Patient)
+    if not include_deleted:
+        query = query.where(Patient.deleted_at.is_(None))
+    if q:
+        needle = q.lower()
+        query = query.where(or_(
+            func.lower(Patient.identifier).contains(needle, autoescape=True),
+            func.lower(Patient.name).contains(needle, autoescape=True),
+            func.lower(Patient.bed).contains(needle, autoescape=True),
+        ))
     with db.session() as s:
-        rows = s.scalars(select(Patient).where(Patient.deleted_at.is_(None))
-                         .order_by(Patient.identifier_key).limit(limit).offset(offset))
+        rows = s.scalars(query.order_by(Patient.identifier_key).limit(limit).offset(offset))
         return [patient_dict(p) for p in rows]
+
+
+def delete_patient(db: Database, identifier: str) -> bool:
+    """Soft delete: the patient leaves the lists, the record and its sessions stay. False if
+    there is no such (not deleted) patient."""
+    with db.session() as s:
+        p = s.scalar(select(Patient).where(
+            Patient.identifier_key == identifier.lower(), Patient.deleted_at.is_(None)))
+        if p is None:
+            return False
+        p.deleted_at = p.updated_at = utcnow()
+        return True
 
 
 def create_patient(db: Database, values: dict[str, Any]) -> dict[str, Any]:

@@ -27,12 +27,24 @@ def free_port() -> int:
 @contextlib.contextmanager
 def running_service(data: Path) -> Iterator[str]:
     """Start the service (with an admin ``admin``/PASSWORD) and yield its base URL."""
+    with service_process(data) as (base, _proc):
+        yield base
+
+
+@contextlib.contextmanager
+def service_process(
+    data: Path, *, add_admin: bool = True
+) -> Iterator[tuple[str, subprocess.Popen[bytes]]]:
+    """Start the service on ``data`` (adding the admin ``admin``/PASSWORD unless told not to:
+    a restart on the same data directory) and yield its base URL and its process, which the
+    test may kill; stopped at the end if it still runs."""
     env = {**os.environ, "SHIELDCARE_DATA_DIR": str(data), "SHIELDCARE_FRONTEND_DIR":
            str(data / "no-ui")}
     shieldcare = str(BIN / "shieldcare")
-    subprocess.run([shieldcare, "user", "add", "admin", "--role", "admin"],
-                   input=(PASSWORD + "\n").encode(), env=env, check=True,
-                   stdout=subprocess.DEVNULL)
+    if add_admin:
+        subprocess.run([shieldcare, "user", "add", "admin", "--role", "admin"],
+                       input=(PASSWORD + "\n").encode(), env=env, check=True,
+                       stdout=subprocess.DEVNULL)
     port = free_port()
     proc = subprocess.Popen([shieldcare, "serve", "--port", str(port), "--log-level", "warning"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -46,13 +58,15 @@ def running_service(data: Path) -> Iterator[str]:
             if proc.poll() is not None or time.monotonic() > end:
                 raise RuntimeError("the service did not start")
             time.sleep(0.1)
-        yield base
+        yield base, proc
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
 
 
 def login(base: str) -> tuple[httpx.Client, dict[str, str]]:

@@ -8,18 +8,23 @@ from pathlib import Path
 
 from backend.storage.audit import AuditLog
 from backend.storage.db import Database
+from backend.storage.models import utcnow
+from backend.storage.sessions import insert_session
 
 
 def test_record_and_recent(db: Database) -> None:
     log = AuditLog(db)
+    with db.session() as s:  # session_id must name a fitting session (a foreign key)
+        sid = insert_session(s, {"patient": "P-1", "strategy": "cic", "target_n": 6.0},
+                             utcnow(), 0.0)
     log.record("user:alice", "auth.login", {"client": "1.2.3.4"})
-    log.record("key:bed-7", "command.raise", kind="api_key", session_id=12)
+    log.record("key:bed-7", "command.raise", kind="api_key", session_id=sid)
     events = log.recent()
     assert [e["action"] for e in events] == ["command.raise", "auth.login"]
     newest = events[0]
     assert newest["actor"] == "key:bed-7"
     assert newest["actor_kind"] == "api_key"
-    assert newest["session_id"] == 12
+    assert newest["session_id"] == sid
     assert newest["detail"] is None
     assert events[1]["detail"] == {"client": "1.2.3.4"}
     assert events[1]["t"].endswith("+00:00")

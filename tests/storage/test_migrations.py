@@ -119,3 +119,16 @@ def test_a_migration_that_breaks_foreign_keys_is_rolled_back(db: Database) -> No
                        " expires_at) VALUES ('h', 42, 'c', '2025-01-01', '2025-01-02')"))
     with db.engine.connect() as c:
         assert c.execute(text("SELECT count(*) FROM auth_sessions")).scalar() == 0
+
+
+def test_0003_adds_the_session_tables_and_the_audit_foreign_key(db: Database) -> None:
+    def audit_fks() -> list[str | None]:
+        return [fk["name"] for fk in inspect(db.engine).get_foreign_keys("audit_events")]
+
+    assert _tables(db) >= {"patients", "fitting_sessions", "joint_metrics", "sample_chunks"}
+    assert audit_fks() == ["fk_audit_events_session_id_fitting_sessions"]
+    db.downgrade("0002")
+    assert _tables(db) == TABLES | {"patients"}
+    assert audit_fks() == []
+    db.upgrade()
+    assert audit_fks() == ["fk_audit_events_session_id_fitting_sessions"]

@@ -1,0 +1,1 @@
+"""Printable reports of the history (HTML with inline SVG, no external resources)."""
