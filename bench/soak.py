@@ -117,7 +117,15 @@ async def _cycles(base: str, minutes: float, hold_s: float) -> dict[str, Any]:
                 print(f"cycle failed: {exc}", flush=True)
                 await c.post("/api/v1/commands/reset", headers=h)
                 await asyncio.sleep(5)
-        sessions = (await c.get("/api/v1/sessions", params={"limit": 1000})).json()
+        await asyncio.sleep(2.0)  # the recorder closes the last session a moment later
+        sessions: list[dict[str, Any]] = []
+        while True:
+            r = await c.get("/api/v1/sessions", params={"limit": 100, "offset": len(sessions)})
+            r.raise_for_status()
+            page = r.json()["sessions"]
+            sessions += page
+            if len(page) < 100:
+                break
         return {"cycles": done, "failed_cycles": failed, "sessions": sessions}
 
 
@@ -160,7 +168,7 @@ def main() -> int:
         finally:
             proc.terminate()
             proc.wait(15)
-    sessions = res["sessions"].get("sessions", []) if isinstance(res["sessions"], dict) else []
+    sessions = res["sessions"]
     incomplete = [s for s in sessions if s.get("outcome") != "fitted"]
     rec = res["h1"].get("recorder", {})
     missed = res["h1"]["loop"]["missed"] - res["h0"]["loop"]["missed"]
@@ -171,6 +179,9 @@ def main() -> int:
           f"(last 60 s)")
     print(f"samples: WebSocket {st['samples']} received, lost {st['lost']}, gaps {st['gaps']}; "
           f"recorder {rec}")
+    lp = res["h1"]["loop"]
+    print(f"gc: max pause per generation {lp.get('gc_max_ms')} ms, {lp.get('gc_count')} runs; "
+          f"longest cycle {lp.get('cycle_max_ms')} ms, scheduling {lp.get('scheduling')}")
     print(f"memory: RSS {res['rss_start_mb']:.1f} MB after warm-up → {res['rss_end_mb']:.1f} MB")
     print(f"REST: {st['rest_ok']} ok, {st['rest_errors']} errors")
     figures = {
@@ -183,6 +194,7 @@ def main() -> int:
         "ws_gaps": st["gaps"], "recorder": rec,
         "rss_start_mb": round(res["rss_start_mb"], 1), "rss_end_mb": round(res["rss_end_mb"], 1),
         "rest_ok": st["rest_ok"], "rest_errors": st["rest_errors"],
+        "gc_max_ms": lp.get("gc_max_ms"), "cycle_max_ms": lp.get("cycle_max_ms"),
     }
     print(json.dumps(figures))
     return 0

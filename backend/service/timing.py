@@ -195,7 +195,7 @@ class GcPacer:
     ``uninstall()`` gives collection back to the interpreter (when the loop stops).
     """
 
-    def __init__(self, young_limit: int = 2000, mid_every: int = 10,
+    def __init__(self, young_limit: int = 500, mid_every: int = 10,
                  full_every_s: float = 120.0) -> None:
         self.young_limit = young_limit
         self.mid_every = mid_every
