@@ -75,3 +75,50 @@ def test_link_loss_latches_fault_and_needs_a_person(
         time.sleep(0.2)
     assert reply.ok, reply.reason
     wait_state(loop, "stowed", 8.0)
+
+
+def _fit_to_joint_2(loop: ControlLoop) -> None:
+    assert cmd(loop, "hatch", open=True).ok
+    assert cmd(loop, "raise").ok
+    wait_state(loop, "raised", 6.0)
+    assert cmd(loop, "fit", target_n=6.0).ok
+    end = time.monotonic() + 10.0
+    while loop.snapshot.joint < 2 and time.monotonic() < end:
+        time.sleep(0.01)
+    assert loop.snapshot.joint >= 2 and loop.snapshot.state == "fitting"
+
+
+def test_unplugged_during_a_fit_the_board_vents_by_itself(
+    serial_loop: tuple[ControlLoop, Emulator],
+) -> None:
+    """Serial unplug during a fit: the board vents on its deadman 50 ms after the last command
+    it got, the host latches FAULT after 3 silent cycles; nothing resumes when it is back."""
+    loop, emu = serial_loop
+    _fit_to_joint_2(loop)
+    emu.disconnect()
+    wait_state(loop, "fault", 2.0)
+    fault = loop.snapshot.fault
+    assert fault is not None and fault["code"] in ("link_lost", "STALE_DATA"), fault
+    time.sleep(0.2)  # 4 × the deadman
+    out = emu.logic.outputs()
+    assert out.valve_v == 0.0 and out.solenoid_mask == 0b1111, out  # venting on its own
+    time.sleep(1.0)
+    assert max(emu.plant.true_force_n) < 0.5  # released
+    emu.reconnect()
+    time.sleep(1.0)
+    assert loop.snapshot.state == "fault"
+
+
+def test_garbage_on_the_line_during_a_fit_changes_nothing(
+    serial_loop: tuple[ControlLoop, Emulator],
+) -> None:
+    """Garbage on the line: skipped and counted, no fault, the fit goes on."""
+    loop, emu = serial_loop
+    _fit_to_joint_2(loop)
+    for _ in range(5):
+        emu.send_garbage(200)
+        time.sleep(0.05)
+    wait_state(loop, "fitted", 15.0)
+    assert loop.snapshot.fault is None
+    link = loop.link
+    assert link is not None and link.garbage_runs + link.crc_errors + link.length_errors > 0
