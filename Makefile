@@ -3,9 +3,9 @@
 # pyproject.toml changes. Only Python 3.11 and make are assumed on the machine.
 #
 #   make run        set up, then start the service on the simulator: http://127.0.0.1:8000/
-#   make test       set up, then every check: ruff, mypy, pytest (fails if no test ran), the
+#   make test       set up, then every check: ruff, mypy, vitest, pytest (fails if no test ran), the
 #                   database tests on SQLite and on a throwaway PostgreSQL server
-#   make setup | lint | typecheck | unit | bench | clean | help
+#   make setup | ui | lint | typecheck | unit | bench | clean | help
 #
 # Another interpreter: make PYTHON=/path/to/python3.11 test
 
@@ -21,7 +21,7 @@ RUN_ARGS ?= serve
 BENCHES := $(sort $(filter-out bench/__init__.py,$(wildcard bench/*.py)))
 
 .DEFAULT_GOAL := help
-.PHONY: help run test setup lint typecheck unit bench clean
+.PHONY: help run test setup ui ui-unit chromium lint typecheck unit bench clean
 
 help:
 	@sed -n 's/^#   //p' Makefile
@@ -60,7 +60,40 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-run: $(STAMP)
+# The caregiver UI (frontend/, docs/UI.md): `npm ci` when package.json or the lock changes,
+# `npm run build` (tsc, then vite into frontend/dist) when a source changes. Needs Node.js and npm.
+UI_DEPS := frontend/node_modules/.ci-stamp
+UI_BUILD := frontend/dist/index.html
+UI_SOURCES := $(shell find frontend/src -type f 2>/dev/null) frontend/index.html \
+  frontend/vite.config.ts frontend/tsconfig.json
+# The browser tests drive Debian's Chromium (never a downloaded browser).
+CHROMIUM := /usr/bin/chromium
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+$(UI_DEPS): frontend/package.json frontend/package-lock.json
+	@command -v npm >/dev/null 2>&1 || { \
+	  echo "error: npm not found. Install Node.js 20 or newer with npm (Debian: apt-get install nodejs npm)" >&2; \
+	  exit 1; }
+	cd frontend && npm ci --no-audit --no-fund --loglevel=error
+	@touch $(UI_DEPS)
+
+$(UI_BUILD): $(UI_DEPS) $(UI_SOURCES)
+	cd frontend && npm run --silent build
+	@touch $(UI_BUILD)
+
+ui: $(UI_BUILD)
+
+# the UI's pure helpers (vitest)
+ui-unit: $(UI_DEPS)
+	cd frontend && npm test --silent
+
+chromium:
+	@if [ ! -x $(CHROMIUM) ]; then \
+	  echo "Installing Debian's chromium for the browser tests (tests/ui)"; \
+	  $(SUDO) apt-get update -q && $(SUDO) apt-get install -y -q chromium; \
+	fi
+
+run: $(STAMP) $(UI_BUILD)
 	$(BIN)/shieldcare $(RUN_ARGS)
 
 lint: $(STAMP)
@@ -72,14 +105,15 @@ typecheck: $(STAMP)
 # pytest exits 5 when it collects no test: make treats that as a failure, as it should.
 # scripts/with-postgres installs (if missing) and starts a throwaway PostgreSQL server, so the
 # database tests run on PostgreSQL as well as SQLite, and stops it afterwards.
-unit: $(STAMP)
+unit: $(STAMP) $(UI_BUILD) chromium
 	scripts/with-postgres $(BIN)/pytest
 
-test: lint typecheck unit
+test: lint typecheck ui-unit unit
 
 # Every bench/*.py script, one after the other; stops at the first that fails.
-bench: $(STAMP)
+bench: $(STAMP) $(UI_BUILD) chromium
 	@set -e; for f in $(BENCHES); do echo "== $$f"; $(BIN)/python "$$f"; done
 
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .hypothesis *.egg-info build dist
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .hypothesis *.egg-info build dist \
+	  frontend/node_modules frontend/dist test-output
