@@ -1,4 +1,15 @@
 # ShieldCare: the bedside service in one image. Build and run with docker compose (README, Docker).
+
+# Stage 1: the caregiver UI, built to static files (npm packages come from the registry at
+# build time only; the running image fetches nothing).
+FROM node:20-slim AS ui
+WORKDIR /ui
+COPY frontend/package.json frontend/package-lock.json ./
+RUN npm ci --no-audit --no-fund --loglevel=error
+COPY frontend/ ./
+RUN npm run build
+
+# Stage 2: the service.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -20,7 +31,7 @@ RUN groupadd --system --gid "${GID}" shieldcare \
 # The package, installed as a user gets it (not editable); the sources are not kept.
 # The Alembic scripts go beside it, in the service's working directory, where
 # backend/storage/db.py looks for ./migrations when the package has none next to it.
-# (When frontend/ exists, its built UI must reach the image too.)
+# The built UI (stage 1) goes beside them too; SHIELDCARE_FRONTEND_DIR points the service at it.
 WORKDIR /tmp/src
 COPY pyproject.toml README.md ./
 COPY backend/ backend/
@@ -36,6 +47,8 @@ USER ${UID}:${GID}
 WORKDIR /home/shieldcare
 COPY --chown=${UID}:${GID} alembic.ini ./
 COPY --chown=${UID}:${GID} migrations/ migrations/
+COPY --from=ui --chown=${UID}:${GID} /ui/dist/ frontend-dist/
+ENV SHIELDCARE_FRONTEND_DIR=/home/shieldcare/frontend-dist
 EXPOSE 8000
 
 # The image has no curl: Python asks the service's own health endpoint (no sign-in needed).

@@ -365,7 +365,9 @@ class ControlLoop:
         seq = self._seq
         cyc = self._cycle
         cyc.frame = frame
-        cyc.late = late
+        # a missed deadline matters while the shield is up or moving; stowed, nothing is
+        # controlled (a busy machine at start-up must not latch a fault over nothing)
+        cyc.late = late and self._sm.state is not State.STOWED
         fitting = seq is not None and seq.phase in (Phase.FITTING, Phase.HOLDING)
         cyc.moving_joint = seq.active if (seq is not None and fitting) else None
         cyc.fitting = seq is not None and seq.phase is Phase.FITTING
