@@ -81,3 +81,28 @@ def test_no_role_escalation(api: Api) -> None:
     assert c.post("/api/v1/commands/estop", headers=h).status_code == 200  # every role
     me = c.get("/api/v1/auth/me").json()
     assert me["role"] == "caregiver"
+
+
+def test_garbage_on_the_websocket(api: Api) -> None:
+    """Unreadable messages get an error reply and change nothing; ten of them close (1003)."""
+    with api.client.websocket_connect("/api/v1/live?rate_hz=1") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        bad: list[str | bytes] = ["{not json", '{"rate_hz": "fast", "x": 1}', "[1,2]",
+                                  "x" * 5000, b"\x00\xff\x10binary"]
+        for msg in bad:
+            if isinstance(msg, bytes):
+                ws.send_bytes(msg)
+            else:
+                ws.send_text(msg)
+            reply = ws.receive_json()
+            while reply["type"] != "error":  # samples and events may come in between
+                reply = ws.receive_json()
+            assert reply["detail"]
+        ws.send_text('{"rate_hz": 5}')  # a good one still works
+        for _ in range(5):
+            ws.send_text("garbage")
+        with pytest.raises(WebSocketDisconnect) as e:
+            while True:
+                ws.receive_json()
+        assert e.value.code == 1003
+    assert api.get("/state").json()["state"] == "stowed"
