@@ -2,6 +2,7 @@
 // errors as ApiError with the problem's `detail` in plain words (application/problem+json).
 
 import { reportLost, reportOk } from "./conn";
+import type { Scenarios, TrainingInfo } from "./training";
 
 export const API = "/api/v1";
 
@@ -119,6 +120,8 @@ export interface ShieldState {
   board_connected: boolean;
   board_needs_ack: boolean;
   supply_kpa: number | null;
+  /** the training run on the simulator; null (or absent) in clinical use */
+  training?: TrainingInfo | null;
 }
 
 export interface Patient {
@@ -136,4 +139,14 @@ export interface Patient {
 export function idemKey(prefix: string): string {
   const r = Math.random().toString(36).slice(2, 12);
   return `ui-${prefix}-${Date.now().toString(36)}-${r}`;
+}
+
+let scenariosCache: Promise<Scenarios> | null = null;
+/** The training scenarios and virtual patients (fixed for a service's life: asked once). */
+export function trainingScenarios(): Promise<Scenarios> {
+  if (!scenariosCache) {
+    scenariosCache = get<Scenarios>("/training/scenarios");
+    scenariosCache.catch(() => { scenariosCache = null; });
+  }
+  return scenariosCache;
 }

@@ -95,3 +95,33 @@ export function lineChart(
     el,
   );
 }
+
+/** The strategy comparison (the paper's Fig. 7): one joint, each strategy's force overlaid
+ * (colours by strategy), the target dashed, 0–9 N, a legend naming the strategies. */
+export function compareChartOptions(
+  joint: number, strategies: string[], colours: Record<string, string>, width: number,
+  height: number,
+): uPlot.Options {
+  const font = "13px system-ui, sans-serif";
+  return {
+    title: `Joint ${joint}`,
+    width,
+    height,
+    cursor: { drag: { x: false, y: false } },
+    legend: { show: true, live: false },
+    scales: { x: { time: false }, y: { auto: false, range: FORCE_RANGE_N } },
+    axes: [
+      { label: "time since the fit command, s", size: 36, labelSize: 16, font, labelFont: font },
+      { label: `joint ${joint} force, N`, size: 44, labelSize: 18, font, labelFont: font,
+        splits: () => [0, 3, 6, 8] },
+    ],
+    series: [
+      {},
+      ...strategies.map((s) => ({
+        label: s.toUpperCase(), stroke: colours[s] ?? "#333333", width: 2,
+        points: { show: false }, spanGaps: false,
+      })),
+      { label: "target", stroke: "#6b6b6b", width: 1.5, dash: [8, 6], points: { show: false } },
+    ],
+  };
+}

@@ -1,23 +1,28 @@
 // The app shell: header with the pages, the E-STOP (always visible, one tap, no confirmation),
-// the connection banner, and a hash router (#/live, #/patients, #/history, #/settings).
+// the connection banner, the training banner (while the simulator runs a training scenario),
+// and a hash router (#/live, #/patients, #/history, #/training, #/settings).
 
 import "./style.css";
 import { ApiError, get, idemKey, post, setCsrf, whenSignedOut, type Me, type ShieldState } from "./api";
 import type { Ctx, Page } from "./app";
 import { onConnection } from "./conn";
 import { fill, h } from "./dom";
-import { stateWords } from "./format";
+import { atLeast, stateWords, type Role } from "./format";
 import { feed } from "./live";
 import { historyPage } from "./pages/history";
 import { livePage } from "./pages/live";
 import { loginPage, setupPage } from "./pages/login";
 import { patientsPage } from "./pages/patients";
 import { settingsPage } from "./pages/settings";
+import { trainingPage } from "./pages/training";
+import { bannerText, firedWords, type TrainingInfo } from "./training";
 
-const PAGES: Record<string, { title: string; page: Page; nav?: boolean; open?: boolean }> = {
+const PAGES: Record<string, { title: string; page: Page; nav?: boolean; open?: boolean;
+  minRole?: Role }> = {
   live: { title: "Live", page: livePage, nav: true },
   patients: { title: "Patients", page: patientsPage, nav: true },
   history: { title: "History", page: historyPage, nav: true },
+  training: { title: "Training", page: trainingPage, nav: true, minRole: "caregiver" },
   settings: { title: "Settings", page: settingsPage, nav: true },
   login: { title: "Sign in", page: loginPage, open: true },
   setup: { title: "First start", page: setupPage, open: true },
@@ -35,6 +40,14 @@ const estopBtn = h("button", {
   title: "Emergency stop: one tap stops the shield at once",
 }, "E-STOP");
 const main = h("main", { id: "main", tabindex: "-1" });
+// while state.training is set: on every page, what runs (scenario, virtual patient, speed)
+const trainText = h("strong", { id: "training-banner-text" });
+const trainFired = h("span", { id: "training-banner-fired" });
+const trainBanner = h("div", { id: "training-banner", class: "training-banner", role: "status",
+  hidden: true },
+  trainText, trainFired,
+  h("span", { class: "training-links" },
+    h("a", { href: "#/training" }, "Training"), h("a", { href: "#/training/debrief" }, "Debrief")));
 
 app.append(
   h("a", { class: "skip", href: "#main" }, "Skip to the page"),
@@ -44,6 +57,7 @@ app.append(
       h("div", { class: "top-row" }, h("div", { class: "brand" }, "ShieldCare"), nav),
       h("div", { class: "top-row" }, statePill, who)),
     estopBtn),
+  trainBanner,
   estopMsg,
   main,
 );
@@ -104,7 +118,9 @@ estopBtn.addEventListener("click", () => void estop());
 // -- header ---------------------------------------------------------------------------------
 function drawHeader(): void {
   const route = currentRoute();
-  fill(nav, me ? Object.entries(PAGES).filter(([, p]) => p.nav).map(([name, p]) =>
+  const role = me?.role;
+  fill(nav, me ? Object.entries(PAGES).filter(([, p]) => p.nav &&
+    (!p.minRole || atLeast(role, p.minRole))).map(([name, p]) =>
     h("a", { href: `#/${name}`, class: "nav-link", "aria-current": route === name ? "page" : null },
       p.title)) : []);
   estopBtn.toggleAttribute("aria-disabled", !me);
@@ -116,7 +132,26 @@ function drawHeader(): void {
   } else {
     fill(who);
     statePill.textContent = "";
+    drawTraining(null);
   }
+}
+
+let training: TrainingInfo | null = null;
+function drawTraining(t: TrainingInfo | null): void {
+  training = t;
+  trainBanner.hidden = !t;
+  document.body.classList.toggle("training", !!t);
+  if (t) {
+    // only when it changes: the banner is a live region, read out again on every write
+    const text = bannerText(t);
+    const fired = ` · ${firedWords(t.fired, t.steps)}`;
+    if (trainText.textContent !== text) trainText.textContent = text;
+    if (trainFired.textContent !== fired) trainFired.textContent = fired;
+    trainBanner.dataset.scenario = t.scenario;
+    trainBanner.dataset.fired = String(t.fired);
+  }
+  const page = PAGES[currentRoute()];
+  if (page) document.title = `${t ? "Training · " : ""}${page.title} · ShieldCare`;
 }
 
 feed.onState((s) => {
@@ -124,6 +159,7 @@ feed.onState((s) => {
   statePill.dataset.state = s.state;
   document.body.dataset.state = s.state;
   if (s.state !== "estop" && s.state !== "fault") estopMsg.textContent = "";
+  drawTraining(me ? s.training ?? null : null);
 });
 
 onConnection((lost, why) => {
@@ -177,7 +213,7 @@ function render(): void {
   if (leave) leave();
   leave = undefined;
   main.replaceChildren();
-  document.title = `${page.title} · ShieldCare`;
+  document.title = `${training ? "Training · " : ""}${page.title} · ShieldCare`;
   document.body.dataset.page = route;
   drawHeader();
   leave = page.page(main, ctx, arg);

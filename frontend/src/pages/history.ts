@@ -1,6 +1,6 @@
 // History: fitting sessions with filters, a session's details, its printable report, its
 // samples as CSV, and a patient's trend over their sessions. #/history/<patient> opens it
-// filtered to that patient.
+// filtered to that patient. Clinical sessions only unless "Kind" asks for training ones.
 
 import { API, ApiError, get, type Patient } from "../api";
 import type { Page } from "../app";
@@ -62,14 +62,18 @@ export const historyPage: Page = (root, _ctx, arg) => {
     ["favic", "avic", "cic"].map((s) => h("option", { value: s }, s.toUpperCase())));
   const sinceIn = h("input", { id: "hist-since", type: "date" });
   const untilIn = h("input", { id: "hist-until", type: "date" });
+  // clinical history by default: training sessions (virtual patients) are shown only on demand
   const trainingSel = h("select", { id: "hist-training" },
-    h("option", { value: "" }, "all sessions"), h("option", { value: "false" }, "care only"),
-    h("option", { value: "true" }, "training only"));
+    h("option", { value: "false" }, "care sessions (clinical)"),
+    h("option", { value: "true" }, "training sessions"),
+    h("option", { value: "" }, "all, care and training"));
+  trainingSel.value = "false";
   const apply = h("button", { type: "submit", class: "btn primary" }, "Show");
   const filters = h("form", { class: "filters", "aria-label": "Filter the sessions" },
     field("Patient", patientIn), patientList, field("Outcome", outcomeSel),
     field("Strategy", strategySel), field("From", sinceIn), field("To", untilIn),
-    field("Kind", trainingSel), h("div", { class: "filter-go" }, apply));
+    field("Kind", trainingSel),
+    h("div", { class: "filter-go" }, apply));
   const tbody = h("tbody");
   const total = h("p", { class: "hint", id: "hist-total", "aria-live": "polite" });
   const prev = h("button", { type: "button", class: "btn" }, "Newer");
@@ -235,6 +239,7 @@ export const historyPage: Page = (root, _ctx, arg) => {
     offset = 0;
     void load();
   });
+  trainingSel.addEventListener("change", () => { offset = 0; void load(); });
   prev.addEventListener("click", () => { offset = Math.max(0, offset - PAGE); void load(); });
   next.addEventListener("click", () => { offset += PAGE; void load(); });
   void load();

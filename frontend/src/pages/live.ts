@@ -1,6 +1,8 @@
 // The Live page: the shield's state in words, the drawing, each joint's force against the
 // target, Raise / Fit / Retract (enabled only when the state allows), the hip hatch, choosing
 // the patient, strategy and target before a fit, the fault panel with Reset, the board link.
+// In training mode (state.training) the fit is on the virtual patient: no clinical patient is
+// chosen, and the fault panel offers Repair (what the scenario broke) before Reset.
 
 import { ApiError, get, idemKey, post, put, type Patient, type ShieldState } from "../api";
 import type { Page } from "../app";
@@ -11,6 +13,7 @@ import {
   atLeast, clampTarget, faultAdvice, jointFitted, num, phaseWords, stateWords,
 } from "../format";
 import { COL_T, COL_TARGET } from "../live";
+import { firedWords } from "../training";
 import { bandLegend, ShieldView } from "../shield";
 
 interface DrawStats { frames: number; draws: number; samples: number; lost: number; since: number }
@@ -32,11 +35,17 @@ export const livePage: Page = (root, ctx) => {
   const faultWhat = h("p", { id: "fault-what", class: "fault-what" });
   const faultTodo = h("p", { id: "fault-todo" });
   const resetBtn = h("button", { type: "button", id: "btn-reset", class: "btn big warn" }, "Reset");
+  const repairBtn = h("button", { type: "button", id: "btn-repair", class: "btn big" },
+    "Repair (training)");
+  const trainingTodo = h("div", { id: "fault-training", class: "fault-training", hidden: true },
+    h("p", {}, "Training: the scenario broke something on purpose. As a technician would, " +
+      "Repair first, then Reset."),
+    canOperate ? repairBtn : null);
   const faultPanel = h("section", { id: "fault-panel", class: "fault-panel", role: "alert",
     "aria-labelledby": "fault-title", hidden: true },
     h("h2", { id: "fault-title" }, "The shield stopped"),
     h("h3", {}, "What happened"), faultWhat,
-    h("h3", {}, "What to do"), faultTodo,
+    h("h3", {}, "What to do"), faultTodo, trainingTodo,
     canReset ? resetBtn : h("p", { class: "hint" }, "Only a supervisor or an admin can reset."));
 
   // -- status ---------------------------------------------------------------------------------
@@ -64,9 +73,11 @@ export const livePage: Page = (root, ctx) => {
   const fitBtn = h("button", { type: "button", id: "btn-fit", class: "btn big cmd primary" }, "Fit");
   const retractBtn = h("button", { type: "button", id: "btn-retract", class: "btn big cmd" },
     "Retract");
+  const patientField = field("Patient", patientSel);
+  const virtualNote = h("p", { id: "fit-virtual", class: "fit-virtual", hidden: true });
   const fitForm = h("fieldset", { class: "fit-form" },
     h("legend", {}, "Before a fit"),
-    field("Patient", patientSel),
+    patientField, virtualNote,
     field("Strategy", strategySel),
     field("Target force, N", targetIn, targetHint));
   const controls = h("section", { class: "card controls", "aria-label": "Shield controls" },
@@ -166,6 +177,12 @@ export const livePage: Page = (root, ctx) => {
   retractBtn.addEventListener("click", () => void command("retract"));
   resetBtn.addEventListener("click", () => void command("reset"));
   fitBtn.addEventListener("click", () => {
+    if (feed.state?.training) { // the virtual patient: no clinical record is chosen
+      const target = clampTarget(Number(targetIn.value));
+      targetIn.value = target.toFixed(1);
+      void command("fit", { strategy: strategySel.value, target_n: target });
+      return;
+    }
     if (!patientSel.value) {
       msg.error(patients.length ? "Choose the patient first." :
         "Add the patient first (Patients page), then choose them here.");
@@ -176,6 +193,19 @@ export const livePage: Page = (root, ctx) => {
     targetIn.value = target.toFixed(1);
     void command("fit", { patient: patientSel.value, strategy: strategySel.value,
       target_n: target });
+  });
+  repairBtn.addEventListener("click", async () => {
+    msg.clear();
+    repairBtn.disabled = true;
+    try {
+      await post("/training/repair");
+      msg.ok("Repaired: now Reset.");
+      await feed.refreshState();
+    } catch (e) {
+      msg.error((e as ApiError).message);
+    } finally {
+      repairBtn.disabled = false;
+    }
   });
   hatchBtn.addEventListener("click", async () => {
     const open = !(feed.state?.hatch_open ?? false);
@@ -193,14 +223,40 @@ export const livePage: Page = (root, ctx) => {
   });
 
   // -- drawing the state ----------------------------------------------------------------------
+  let trainingOn: string | null = null; // the run whose strategy the form took
+  function drawTraining(s: ShieldState): void {
+    const t = s.training ?? null;
+    patientField.hidden = !!t;
+    virtualNote.hidden = !t;
+    if (!t) {
+      trainingOn = null;
+      return;
+    }
+    const key = `${t.started_event}`;
+    if (trainingOn !== key) {
+      trainingOn = key;
+      if (t.strategy) strategySel.value = t.strategy;
+    }
+    const lastFault = [...feed.events].reverse().find((e) => e.kind === "scenario" &&
+      e.id > t.started_event);
+    fill(virtualNote,
+      h("strong", {}, `Virtual patient ${t.patient}${t.bmi !== null ? ` (BMI ${t.bmi.toFixed(1)})`
+        : ""}`), " — training, no clinical record. ",
+      h("span", { id: "fit-virtual-fired", "data-fired": t.fired },
+        firedWords(t.fired, t.steps),
+        t.fired && lastFault ? `: ${lastFault.message}` : ""), ".");
+  }
+
   function drawState(s: ShieldState): void {
+    drawTraining(s);
     stateBig.textContent = stateWords(s.state);
     stateBig.dataset.state = s.state;
     step.textContent = s.step;
     const patient = patients.find((p) => p.identifier === s.patient);
     fill(facts,
       h("dt", {}, "Patient"), h("dd", { id: "live-patient" },
-        s.patient ? (patient ? `${patient.name} (${s.patient})` : s.patient) : "—"),
+        s.patient ? (patient ? `${patient.name} (${s.patient})` : s.patient) : "—",
+        s.training ? h("span", { class: "tag" }, "virtual") : null),
       h("dt", {}, "Strategy"), h("dd", {}, s.strategy.toUpperCase()),
       h("dt", {}, "Target"), h("dd", {}, `${num(s.target_n, 1)} N`),
       h("dt", {}, "Air supply"), h("dd", {}, s.supply_kpa === null ? "—" : `${num(s.supply_kpa, 0)} kPa`));
@@ -233,6 +289,7 @@ export const livePage: Page = (root, ctx) => {
       faultTodo.textContent = faultAdvice(f, me.role);
       faultPanel.dataset.code = f.code;
     }
+    trainingTodo.hidden = !faulted || !s.training;
     s.joint_phase.forEach((phase, i) => {
       jointHeads[i].dataset.phase = phase;
       jointHeads[i].dataset.fitted = String(jointFitted(phase));
