@@ -115,6 +115,7 @@ def _status(emu: Emulator) -> dict[str, object]:
         "faults": report.faults if report is not None else None,
         "cmd_seq": emu.logic.cmd_seq,
         "applied": asdict(emu.applied),
+        "true_force_n": list(emu.plant.true_force_n),
         **asdict(emu.stats),
     }
 
@@ -190,6 +191,14 @@ def send_control(path: str, line: str, timeout_s: float = 2.0) -> str:
     return data.decode("utf-8").strip()
 
 
+def _realtime() -> None:
+    """The real board has a CPU of its own; the emulator process stands in for it, so it asks
+    for a real-time priority where allowed (root, CAP_SYS_NICE or an rtprio limit), else
+    runs as it is: on a busy host its 5 ms frames can then come late."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+
+
 def serve(emu: Emulator, control_path: str | None = None, out: TextIO | None = None) -> int:
     """Run ``emu`` as a process: the pty path on the first line of ``out`` (flushed), then serve
     until SIGINT or SIGTERM; returns 0 after a clean stop."""
@@ -198,6 +207,7 @@ def serve(emu: Emulator, control_path: str | None = None, out: TextIO | None = N
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     server = None
     try:
+        _realtime()
         path = emu.open()
         server = ControlServer(emu, control_path) if control_path else None
         print(path, file=out, flush=True)
