@@ -261,3 +261,44 @@ def test_the_thread_records_while_fed_and_writes_the_rest_when_stopped(db: Datab
     assert sess is not None
     assert sess["sample_count"] == 200 and sess["outcome"] == "interrupted"  # still open
     assert chunks(db) >= 5  # written as it went, not at the end
+
+
+def test_a_full_disk_is_reported_buffered_and_recovered(db: Database) -> None:
+    """Disk full: SQLite's own size cap (``max_page_count``) makes every write fail with
+    SQLITE_FULL, the error a full disk gives. The recorder counts it, keeps the samples and
+    writes them all once there is room; nothing raises."""
+    if not db.is_sqlite:
+        pytest.skip("SQLite's page cap stands in for a full disk")
+    feed = Feed()
+    rec = Recorder(db, feed.samples, feed.events, audited=AUDITED)
+    feed.start()
+    feed.run(0.5)
+    rec.step(force=True)
+    assert rec.samples_written == 100
+
+    def cap(pages: int) -> None:
+        @event.listens_for(db.engine, "connect")
+        def _cap(dbapi_conn: Any, _rec: Any) -> None:
+            dbapi_conn.execute(f"PRAGMA max_page_count = {pages}")
+
+        db.engine.dispose()  # new connections get the cap
+        with db.engine.begin() as c:
+            used = c.execute(text("PRAGMA page_count")).scalar()
+            c.execute(text(f"PRAGMA max_page_count = {pages if pages else used}"))
+
+    with db.engine.connect() as c:
+        used = int(c.execute(text("PRAGMA page_count")).scalar() or 0)
+    cap(used)  # not one page more: the disk is full (what is free inside fills first)
+    for _ in range(10):
+        feed.run(0.5)
+        rec.step(force=True)
+    stats = rec.stats()
+    assert stats["failing"] and stats["write_errors"] >= 1, stats
+    assert "full" in (stats["last_error"] or "").lower(), stats["last_error"]
+    assert stats["samples_buffered"] > 0 and stats["samples_dropped"] == 0
+    assert stats["samples_written"] + stats["samples_buffered"] == 1100
+    cap(1_000_000)  # room again
+    rec.step(force=True)
+    stats = rec.stats()
+    assert not stats["failing"] and stats["samples_buffered"] == 0
+    assert stats["samples_written"] == 1100 and stats["samples_dropped"] == 0
