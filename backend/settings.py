@@ -75,6 +75,9 @@ class Settings(BaseSettings):
     switch_interval_s: float = Field(0.0005, gt=0, le=0.01)
     #: ask for a real-time priority for the control loop thread (needs CAP_SYS_NICE)
     loop_realtime: bool = True
+    #: garbage collection: "auto" (the interpreter's, after a freeze at start) or "paced" (the
+    #: loop runs it in its own slack; docs/PERFORMANCE.md compares them)
+    loop_gc: Literal["auto", "paced"] = "auto"
     #: how much lower than the control loop the web threads run (nice steps; 0: the same)
     web_nice: int = Field(0, ge=0, le=19)
     cors_origins: list[str] = Field(default_factory=list)  #: empty: CORS off

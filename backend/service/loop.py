@@ -157,6 +157,9 @@ class LoopConfig:
     hatch_source: str = "api"  #: "api" (PUT /bed/hatch) or "board" (the board's input)
     sim_bmi: float | None = None  #: the simulator's patient BMI (expected contact), if known
     realtime: bool = True  #: ask for a real-time priority for the loop thread (priority.py)
+    #: "auto": the interpreter collects young objects as they come (short, frequent pauses in
+    #: whichever thread allocates); "paced": the loop collects in its own slack (GcPacer)
+    gc_mode: str = "auto"
 
 
 def _now_iso() -> str:
@@ -271,19 +274,23 @@ class ControlLoop:
         self.scheduling = priority.promote(self.config.realtime)
         self._t0 = self._clock()
         self.timing.start()
-        self._gc.install()
+        paced = self.config.gc_mode == "paced"
+        if paced:
+            self._gc.install()
         try:
             while not self._stop.is_set():
                 late = self.timing.wait(self._wake, self._urgent_now)
                 self._cycle_once(late > self.config.period_s * 0.5)
-                self._gc.step()  # after the write: in the slack of the period
+                if paced:
+                    self._gc.step()  # after the write: in the slack of the period
         except Exception as exc:  # never leave the board pressing: vent and say why
             log.exception("control loop crashed")
             self.error = f"control loop stopped: {exc}"
             self._latch("loop_error", self.error, None, "loop")
             self._publish_snapshot()
         finally:
-            self._gc.uninstall()
+            if paced:
+                self._gc.uninstall()
             try:
                 self._write_safe()
             except Exception:

@@ -56,6 +56,7 @@ class Runtime:
                 hatch_source=settings.hatch_source,
                 sim_bmi=bmi,
                 realtime=settings.loop_realtime,
+                gc_mode=settings.loop_gc,
             ),
         )
         self.recorder = Recorder(audit.db, self.loop.samples, self.loop.events, audited=AUDITED)
