@@ -102,7 +102,7 @@ export interface Fault {
   joint: number | null;
 }
 
-const FAULT_TODO: Record<string, string> = {
+const FAULT_NEXT_STEP: Record<string, string> = {
   estop:
     "The emergency stop was pressed: every keel let go of its force. Make sure the patient " +
     "is safe and comfortable.",
@@ -130,7 +130,7 @@ const FAULT_TODO: Record<string, string> = {
 /** What to do about a latched fault, in words, for the role reading it. */
 export function faultAdvice(fault: Fault, role: string): string {
   const todo =
-    FAULT_TODO[fault.code] ??
+    FAULT_NEXT_STEP[fault.code] ??
     "The shield released its force by itself. Make sure the patient is safe and comfortable, " +
       "and remove the cause.";
   const reset = atLeast(role, "supervisor")
