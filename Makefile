@@ -3,8 +3,11 @@
 # pyproject.toml changes. Only Python 3.11 and make are assumed on the machine.
 #
 #   make run        set up, then start the service on the simulator: http://127.0.0.1:8000/
-#   make test       set up, then every check: ruff, mypy, vitest, pytest (fails if no test ran), the
-#                   database tests on SQLite and on a throwaway PostgreSQL server
+#   make test       set up, then every check: ruff, mypy, vitest, the firmware build (ARM image and
+#                   its size, host build), pytest (fails if no test ran), the database tests on
+#                   SQLite and on a throwaway PostgreSQL server
+#   make firmware   the STM32 firmware (device/firmware, docs/FIRMWARE.md): the ARM image with
+#                   Debian's gcc-arm-none-eabi (installed if missing) and its size; the host build
 #   make setup | ui | lint | typecheck | unit | bench | clean | help
 #
 # Another interpreter: make PYTHON=/path/to/python3.11 test
@@ -21,7 +24,7 @@ RUN_ARGS ?= serve
 BENCHES := $(sort $(filter-out bench/__init__.py,$(wildcard bench/*.py)))
 
 .DEFAULT_GOAL := help
-.PHONY: help run test setup ui ui-unit chromium lint typecheck unit bench clean
+.PHONY: help run test setup ui ui-unit chromium firmware lint typecheck unit bench clean
 
 help:
 	@sed -n 's/^#   //p' Makefile
@@ -93,6 +96,20 @@ chromium:
 	  $(SUDO) apt-get update -q && $(SUDO) apt-get install -y -q chromium; \
 	fi
 
+# The STM32 firmware (device/firmware): the ARM image with Debian's gcc-arm-none-eabi (never a
+# vendor toolchain download), its size printed; then the host build (system cc: the firmware's
+# main loop on a pty, and the C unit tests that tests/firmware runs). Its vector generator needs
+# only the standard library, so any python3 does.
+ARM_GCC := arm-none-eabi-gcc
+FIRMWARE := device/firmware
+
+firmware:
+	@if ! command -v $(ARM_GCC) >/dev/null 2>&1 || ! command -v cc >/dev/null 2>&1; then \
+	  echo "Installing Debian's gcc-arm-none-eabi and gcc for the firmware (device/firmware)"; \
+	  $(SUDO) apt-get update -q && $(SUDO) apt-get install -y -q gcc-arm-none-eabi gcc libc6-dev; \
+	fi
+	$(MAKE) --no-print-directory -C $(FIRMWARE) PYTHON="$(or $(PYTHON),python3)" arm host
+
 run: $(STAMP) $(UI_BUILD)
 	$(BIN)/shieldcare $(RUN_ARGS)
 
@@ -108,7 +125,7 @@ typecheck: $(STAMP)
 unit: $(STAMP) $(UI_BUILD) chromium
 	scripts/with-postgres $(BIN)/pytest
 
-test: lint typecheck ui-unit unit
+test: lint typecheck ui-unit firmware unit
 
 # Every bench/*.py script, one after the other; stops at the first that fails.
 bench: $(STAMP) $(UI_BUILD) chromium
@@ -116,4 +133,4 @@ bench: $(STAMP) $(UI_BUILD) chromium
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .hypothesis *.egg-info build dist \
-	  frontend/node_modules frontend/dist test-output
+	  frontend/node_modules frontend/dist test-output device/firmware/build
