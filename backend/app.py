@@ -18,6 +18,7 @@ from pathlib import Path
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
+from starlette.routing import NoMatchFound
 
 from backend.api import openapi_roles, problems
 from backend.api.limits import BodyLimit, SecurityHeaders
@@ -118,4 +119,19 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
     ui = _frontend_dir(settings)
     if ui.is_dir():
         app.mount("/", StaticFiles(directory=ui, html=True), name="ui")
+    _build_routes(app)
     return app
+
+
+def _build_routes(app: FastAPI) -> None:
+    """Have FastAPI build its per-route machinery (validators, dependency graphs: ~11 000
+    objects) now, not at each route's first request.
+
+    Why: the control loop freezes what exists when it starts out of the garbage collector's
+    reach (loop.py). Built later, these objects stay in the collector's oldest generation for
+    the life of the process, and every full collection walks them with the GIL held — a stall
+    of the loop (docs/PERFORMANCE.md, the soak). Looking up a name no route has walks every
+    route, which builds them; the lookup's failure is the expected outcome.
+    """
+    with contextlib.suppress(NoMatchFound):
+        app.url_path_for("__shieldcare_build_routes__")

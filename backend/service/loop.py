@@ -42,7 +42,7 @@ from backend.control.sequencer import DT_S, FitSequencer, JointPhase, Phase
 from backend.experiments.run import expected_contact_deg, shared_fuzzy
 from backend.service import priority
 from backend.service.requests import LoopReply, LoopRequest
-from backend.service.ring import Ring
+from backend.service.ring import Ring, TupleRing
 from backend.service.states import LATCHED, Command, Event, Refused, State, StateMachine
 from backend.service.timing import GC_WATCH, Deadlines, GcPacer
 from backend.service.training import Scenario, Step, TrainingRun
@@ -50,6 +50,7 @@ from device.board import Board, BoardInfo, LinkStats
 from device.frames import (
     ALL_JOINTS_MASK,
     N_JOINTS,
+    N_SENSORS,
     VALVE_CENTRE_V,
     VALVE_MIN_V,
     CommandFrame,
@@ -64,6 +65,9 @@ log = logging.getLogger("shieldcare.loop")
 
 SAMPLE_RING = 4096  #: ~20 s of samples at 200 Hz for the live readers
 EVENT_RING = 2048
+#: the freeze after warm-up comes this long (s) after the first session ends: the recorder
+#: stores the session and its metrics meanwhile (FLUSH_PERIOD_S 0.25 s)
+WARM_FREEZE_DELAY_S = 10.0
 STOWED_MAX_DEG = 0.5  #: at start, a joint bent less than this counts as straight
 FAULT_TAIL_S = 2.0  #: after a fault, the session records the release this long, then ends
 RESET_WAIT_CYCLES = 40  #: how long reset waits for the board to confirm its acknowledgement
@@ -107,6 +111,24 @@ class Sample(NamedTuple):
     faults: int  #: the board's fault bits
     status: int  #: the board's status bits
     session: int  #: the loop's key of the fitting session being recorded, 0 for none
+
+
+_F = 2 + N_SENSORS  # where the flat tuple's angles start
+_A = _F + N_JOINTS  # … and the commanded angles
+_C = _A + N_JOINTS  # … and the scalars after them
+
+
+def pack_sample(s: Sample) -> tuple[Any, ...]:
+    """``s`` as one flat tuple of numbers and strings (the ring's form: ring.TupleRing)."""
+    if len(s.force_n) != N_SENSORS or len(s.angle_deg) != N_JOINTS or len(s.cmd_deg) != N_JOINTS:
+        raise ValueError(f"a sample has {N_SENSORS} forces and {N_JOINTS} angles and commands")
+    return (s.n, s.t_s, *s.force_n, *s.angle_deg, *s.cmd_deg, s.target_n, s.state, s.joint,
+            s.faults, s.status, s.session)
+
+
+def unpack_sample(t: tuple[Any, ...]) -> Sample:
+    """The inverse of :func:`pack_sample`."""
+    return Sample(t[0], t[1], t[2:_F], t[_F:_A], t[_A:_C], *t[_C:])
 
 
 class LoopEvent(NamedTuple):
@@ -178,7 +200,7 @@ class ControlLoop:
     ) -> None:
         self.board = board
         self.config = config or LoopConfig()
-        self.samples: Ring[Sample] = Ring(SAMPLE_RING)
+        self.samples: TupleRing[Sample] = TupleRing(SAMPLE_RING, pack_sample, unpack_sample)
         self.events: Ring[LoopEvent] = Ring(EVENT_RING)
         self.timing = Deadlines(self.config.period_s, clock=clock)
         self._gc = GcPacer()
@@ -213,6 +235,8 @@ class ControlLoop:
         self._session_count = 0
         self._session_flags: set[str] = set()  #: fitted, aborted, fault
         self._session_end_at: float | None = None  #: a fault's tail: end the session then
+        self._warm_freeze_at: float | None = None  #: loop time of the freeze after warm-up
+        self._warm_frozen = False
         self._training: TrainingRun | None = None
         self._default_patient: VirtualPatient | None = (
             board.plant.patient if isinstance(board, SimBoard) else None
@@ -281,6 +305,8 @@ class ControlLoop:
             while not self._stop.is_set():
                 late = self.timing.wait(self._wake, self._urgent_now)
                 self._cycle_once(late > self.config.period_s * 0.5)
+                if self._warm_freeze_at is not None and self._loop_t() >= self._warm_freeze_at:
+                    self._freeze_warm()  # after the write: in the slack of the period
                 if paced:
                     self._gc.step()  # after the write: in the slack of the period
         except Exception as exc:  # never leave the board pressing: vent and say why
@@ -658,6 +684,24 @@ class ControlLoop:
                    {"session": self._session, "outcome": outcome, "last_sample": self._n})
         self._session = 0
         self._session_end_at = None
+        if not self._warm_frozen and self._warm_freeze_at is None:
+            self._warm_freeze_at = self._loop_t() + WARM_FREEZE_DELAY_S
+
+    def _freeze_warm(self) -> None:
+        """Once, after the first session has been stored: move what the service built on the
+        way (query caches, compiled statements, the recorder's and the routes' first-use
+        objects: ~10 000) out of the collector's reach, as start() did with what existed then.
+
+        Why: left in the oldest generation they are walked by every full collection — 3–5 ms
+        with the GIL held, a late or missed cycle. Only the young generations are collected
+        first (~1 ms, in this cycle's slack): an old object that is already garbage stays
+        frozen, a bounded one-time cost; from here on the old generation holds only what is
+        created later.
+        """
+        self._warm_freeze_at = None
+        self._warm_frozen = True
+        gc.collect(1)
+        gc.freeze()
 
     def _session_progress(
         self, before: State, after: State, trigger: Command | Event, now: float

@@ -33,7 +33,7 @@ from sqlalchemy import update
 from sqlalchemy.exc import DataError, DBAPIError, IntegrityError
 
 from backend.service.loop import LoopEvent, Sample
-from backend.service.ring import Ring
+from backend.service.ring import RingReader
 from backend.storage import sessions as repo
 from backend.storage.audit import _jsonable
 from backend.storage.db import Database
@@ -89,8 +89,8 @@ class Recorder:
     def __init__(
         self,
         db: Database,
-        samples: Ring[Sample],
-        events: Ring[LoopEvent],
+        samples: RingReader[Sample],
+        events: RingReader[LoopEvent],
         *,
         audited: Collection[str] = (),
         period_s: float = FLUSH_PERIOD_S,
