@@ -182,6 +182,8 @@ def main() -> int:
     lp = res["h1"]["loop"]
     print(f"gc: max pause per generation {lp.get('gc_max_ms')} ms, {lp.get('gc_count')} runs; "
           f"longest cycle {lp.get('cycle_max_ms')} ms, scheduling {lp.get('scheduling')}")
+    for miss in lp.get("recent_misses", []):
+        print(f"  missed deadline: {miss}")
     print(f"memory: RSS {res['rss_start_mb']:.1f} MB after warm-up → {res['rss_end_mb']:.1f} MB")
     print(f"REST: {st['rest_ok']} ok, {st['rest_errors']} errors")
     figures = {
@@ -194,7 +196,8 @@ def main() -> int:
         "ws_gaps": st["gaps"], "recorder": rec,
         "rss_start_mb": round(res["rss_start_mb"], 1), "rss_end_mb": round(res["rss_end_mb"], 1),
         "rest_ok": st["rest_ok"], "rest_errors": st["rest_errors"],
-        "gc_max_ms": lp.get("gc_max_ms"), "cycle_max_ms": lp.get("cycle_max_ms"),
+        "gc_max_ms": lp.get("gc_max_ms"), "gc_count": lp.get("gc_count"),
+        "cycle_max_ms": lp.get("cycle_max_ms"), "recent_misses": lp.get("recent_misses", []),
     }
     print(json.dumps(figures))
     return 0

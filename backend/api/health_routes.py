@@ -39,7 +39,8 @@ def health(request: Request) -> dict[str, Any]:
             "link_losses": link.link_losses if link else 0,
         }
         loop_info = {"running": loop.alive, "scheduling": loop.scheduling,
-                     **loop.timing.snapshot().as_dict(), **GC_WATCH.as_dict()}
+                     **loop.timing.snapshot().as_dict(), **GC_WATCH.as_dict(),
+                     "recent_misses": list(loop.timing.recent_misses)}
         if not loop.alive:
             problems.append(loop.error or "the control loop is not running")
         if not board["connected"]:

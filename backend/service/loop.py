@@ -68,6 +68,7 @@ EVENT_RING = 2048
 #: the freeze after warm-up comes this long (s) after the first session ends: the recorder
 #: stores the session and its metrics meanwhile (FLUSH_PERIOD_S 0.25 s)
 WARM_FREEZE_DELAY_S = 10.0
+GC_YOUNG_THRESHOLD = 300  #: the interpreter's default is 700 (see ControlLoop.start)
 STOWED_MAX_DEG = 0.5  #: at start, a joint bent less than this counts as straight
 FAULT_TAIL_S = 2.0  #: after a fault, the session records the release this long, then ends
 RESET_WAIT_CYCLES = 40  #: how long reset waits for the board to confirm its acknowledgement
@@ -256,6 +257,11 @@ class ControlLoop:
         # Both before connect(): a serial board's reader thread must not starve meanwhile.
         gc.collect()
         gc.freeze()
+        # Young collections walk every young object that is still alive, and the count that
+        # triggers them is allocations minus deallocations — old objects dying (samples
+        # leaving the ring) let the young set grow to ~3000 before 700 is reached: 2–4 ms
+        # pauses. Collecting at a lower count keeps each pause short (the soak's figure).
+        gc.set_threshold(GC_YOUNG_THRESHOLD, *gc.get_threshold()[1:])
         GC_WATCH.install()
         self.board.connect()
         self.board_info = self.board.identity

@@ -13,12 +13,14 @@ import math
 import threading
 import time
 from array import array
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 WINDOW = 12_000  #: 60 s at 200 Hz
+RECENT_MISSES = 20  #: missed deadlines remembered with their circumstances
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,6 +71,8 @@ class Deadlines:
         self.missed = 0
         self.late_cycles = 0
         self.max_body_s = 0.0
+        #: the last missed deadlines, newest last (GET /health → loop.recent_misses)
+        self.recent_misses: deque[dict[str, float | int | str]] = deque(maxlen=RECENT_MISSES)
         self._next = 0.0
         self._cycle_start = 0.0
         self._lock = threading.Lock()  # only for a consistent snapshot; the loop holds it ~µs
@@ -105,6 +109,7 @@ class Deadlines:
             # the deadlines slept through are lost: count them, resume on the grid
             skipped = math.floor(late / self.period_s)
             self.missed += skipped
+            self._record_miss(late, skipped, body)
             self._next += skipped * self.period_s
             late -= skipped * self.period_s
         late = max(late, 0.0)
@@ -119,6 +124,16 @@ class Deadlines:
             self.late_cycles += 1
         self._cycle_start = now
         return late
+
+    def _record_miss(self, late: float, skipped: int, body: float) -> None:
+        """What an operator (or the soak) needs to tell why a deadline was missed: when, by
+        how much, the cycle body before it, and what the garbage collector did last."""
+        self.recent_misses.append({
+            "wall": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "late_ms": round(late * 1e3, 3), "skipped": skipped,
+            "previous_body_ms": round(body * 1e3, 3),
+            **GC_WATCH.last_before(time.perf_counter()),
+        })
 
     def snapshot(self) -> LoopTiming:
         """Percentiles over the last window (call from any thread)."""
@@ -158,6 +173,8 @@ class GcWatch:
         self.max_ms = [0.0, 0.0, 0.0]
         self.count = [0, 0, 0]
         self._t = 0.0
+        #: the last collection: generation, pause (ms), thread, perf_counter at its end
+        self.last: tuple[int, float, str, float] = (0, 0.0, "", 0.0)
 
     def install(self) -> None:
         """Start watching (idempotent)."""
@@ -171,10 +188,18 @@ class GcWatch:
             self._t = time.perf_counter()
             return
         g = info.get("generation", 0)
-        ms = (time.perf_counter() - self._t) * 1e3
+        end = time.perf_counter()
+        ms = (end - self._t) * 1e3
         self.count[g] += 1
         if ms > self.max_ms[g]:
             self.max_ms[g] = ms
+        self.last = (g, ms, threading.current_thread().name, end)
+
+    def last_before(self, now: float) -> dict[str, float | int | str]:
+        """The last collection, and how long before ``now`` (perf_counter, s) it ended."""
+        g, ms, thread, end = self.last
+        return {"gc_gen": g, "gc_ms": round(ms, 3), "gc_thread": thread,
+                "gc_ended_ms_before": round((now - end) * 1e3, 3) if end else -1.0}
 
     def as_dict(self) -> dict[str, list[float] | list[int]]:
         """JSON-ready: max pause (ms) and count per generation 0, 1, 2."""

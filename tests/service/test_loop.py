@@ -6,12 +6,14 @@ runs at 200 Hz on the wall clock, so these tests take a few seconds of real time
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Iterator
 
 import pytest
 
+from backend.service import loop as loop_module
 from backend.service.loop import ControlLoop, LoopConfig
 from backend.service.requests import LoopReply, LoopRequest
 from device.frames import SensorFrame, Status
@@ -64,7 +66,10 @@ def test_starts_stowed_with_control_on(loop: ControlLoop) -> None:
     assert "loop" in kinds(loop)
 
 
-def test_raise_refused_while_hatch_closed_then_whole_cycle(loop: ControlLoop) -> None:
+def test_raise_refused_while_hatch_closed_then_whole_cycle(
+    loop: ControlLoop, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(loop_module, "WARM_FREEZE_DELAY_S", 0.5)
     reply = cmd(loop, "raise")
     assert not reply.ok and "hatch is closed" in reply.reason
     assert loop.snapshot.state == "stowed"
@@ -96,6 +101,13 @@ def test_raise_refused_while_hatch_closed_then_whole_cycle(loop: ControlLoop) ->
     assert last is not None and last.session == 0  # stowed again: not recording
     timing = loop.timing.snapshot()
     assert timing.cycles > 1000 and 190 < timing.rate_hz < 210
+    # the first session stored: what the service built meanwhile is frozen, once
+    frozen = gc.get_freeze_count()
+    end_t = time.monotonic() + 3.0
+    while not loop._warm_frozen and time.monotonic() < end_t:
+        time.sleep(0.05)
+    assert loop._warm_frozen and loop._warm_freeze_at is None
+    assert gc.get_freeze_count() > frozen
 
 
 def test_estop_latches_vents_and_reset_releases(loop: ControlLoop) -> None:
