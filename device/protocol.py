@@ -25,6 +25,7 @@ from device.codec import (
 )
 from device.framing import (
     CRC_CHECK,
+    ESC,
     ESC_BYTE,
     FLAG_BYTE,
     HEADER,
@@ -215,6 +216,17 @@ class Decoder:
             self._in_frame = False
             return 0
         length = body[0]
+        if length == ESC:
+            # LEN is never stuffed (it is at most 64), so this frame is bad whatever comes next
+            # — but, as in §4 (and the firmware), it is judged when the escaped byte arrives:
+            # the counters then agree with a byte-by-byte receiver at every point of a stream
+            if len(body) < 2:
+                if not bounded:
+                    return _NEED_MORE
+                stats.length_errors += 1  # cut short by the next flag
+                return self._drop(1)
+            stats.length_errors += 1  # an escaped LEN (0x7D / 0x7E > 64) or a bad escape
+            return self._drop(2)
         if length > MAX_PAYLOAD:
             stats.length_errors += 1
             return self._drop(1)

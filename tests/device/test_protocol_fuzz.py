@@ -12,7 +12,7 @@ import random
 import string
 from collections.abc import Callable
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from device import codec
@@ -397,6 +397,11 @@ def test_every_message_round_trips(msg: Message) -> None:
 
 @PROPERTY
 @given(st.lists(fragments, max_size=20), st.lists(st.integers(1, 50), min_size=1))
+# found by this property in a CI run: a frame whose LEN is an escape, the stream ending there
+# (the decoder judged it one byte before §4's receiver does)
+@example([b"~", b"}"], [1])
+@example([b"~", b"}", b"]", b"\x01"], [1])
+@example([b"~", b"}", b"~"], [2])
 def test_arbitrary_bytes_never_raise_and_every_byte_is_accounted(
     parts: list[bytes], steps: list[int]
 ) -> None:
