@@ -16,11 +16,11 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
 
 import pytest
 
-from device.serial_board import SerialBoard
+# the same SerialBoard factory as the emulator tests: connected, closed at teardown
+from tests.device.conftest import serial_board  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[2]
 FIRMWARE = ROOT / "device" / "firmware"
@@ -135,19 +135,3 @@ def firmware(host_build: Path) -> Iterator[Callable[..., HostFirmware]]:
     yield start
     for fw in started:
         fw.stop()
-
-
-@pytest.fixture
-def serial_board() -> Iterator[Callable[..., SerialBoard]]:
-    """A factory: ``serial_board(port, **options)``, connected; closed at teardown."""
-    boards: list[SerialBoard] = []
-
-    def connect(port: str, **kw: Any) -> SerialBoard:
-        board = SerialBoard(port, **kw)
-        boards.append(board)
-        board.connect()
-        return board
-
-    yield connect
-    for board in boards:
-        board.close()
