@@ -122,8 +122,10 @@ typecheck: $(STAMP)
 # pytest exits 5 when it collects no test: make treats that as a failure, as it should.
 # scripts/with-postgres installs (if missing) and starts a throwaway PostgreSQL server, so the
 # database tests run on PostgreSQL as well as SQLite, and stops it afterwards.
-unit: $(STAMP) $(UI_BUILD) chromium
-	scripts/with-postgres $(BIN)/pytest
+# SHIELDCARE_REQUIRE_FIRMWARE turns the firmware tests' skip (no compiler) into a failure: the
+# `firmware` prerequisite has installed the compilers.
+unit: $(STAMP) $(UI_BUILD) chromium firmware
+	SHIELDCARE_REQUIRE_FIRMWARE=1 scripts/with-postgres $(BIN)/pytest
 
 test: lint typecheck ui-unit firmware unit
 

@@ -259,8 +259,9 @@ class ControlLoop:
         gc.freeze()
         # Young collections walk every young object that is still alive, and the count that
         # triggers them is allocations minus deallocations — old objects dying (samples
-        # leaving the ring) let the young set grow to ~3000 before 700 is reached: 2–4 ms
-        # pauses. Collecting at a lower count keeps each pause short (the soak's figure).
+        # leaving the ring) let the young set grow to ~3000 before 700 is reached. A lower
+        # count means smaller young sets; in the 30-minute soak the worst pauses stayed at
+        # 3–4 ms all the same (docs/PERFORMANCE.md, soak notes of 2026-12-14).
         gc.set_threshold(GC_YOUNG_THRESHOLD, *gc.get_threshold()[1:])
         GC_WATCH.install()
         self.board.connect()

@@ -38,11 +38,19 @@ def make(*targets: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+def missing(what: str) -> None:
+    """A tool the firmware tests need is absent: a skip when pytest runs alone, a failure
+    under `make test` (which installs the tools and sets SHIELDCARE_REQUIRE_FIRMWARE)."""
+    if os.environ.get("SHIELDCARE_REQUIRE_FIRMWARE"):
+        pytest.fail(f"SHIELDCARE_REQUIRE_FIRMWARE is set, but {what}")
+    pytest.skip(what)
+
+
 @pytest.fixture(scope="session")
 def host_build() -> Path:
     """The host binaries, built (or found up to date); skipped only without a C compiler."""
     if shutil.which(os.environ.get("CC", "cc")) is None and shutil.which("gcc") is None:
-        pytest.skip("no C compiler (cc/gcc): the firmware's host build cannot be made")
+        missing("no C compiler (cc/gcc): the firmware's host build cannot be made")
     done = make("host")
     assert done.returncode == 0, f"host build failed:\n{done.stdout}\n{done.stderr}"
     return HOST_BUILD

@@ -15,9 +15,7 @@ import struct
 import subprocess
 from pathlib import Path
 
-import pytest
-
-from tests.firmware.conftest import FIRMWARE, ROOT, make
+from tests.firmware.conftest import FIRMWARE, ROOT, make, missing
 
 VECTORS = json.loads((ROOT / "device" / "protocol_vectors.json").read_text(encoding="utf-8"))
 
@@ -57,9 +55,9 @@ def test_c_main_loop_on_a_fake_board(host_build: Path) -> None:
     assert run_c_test(host_build, "test_app") >= 1000
 
 
-@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
-                    reason="no arm-none-eabi-gcc (`make firmware` installs Debian's)")
 def test_arm_image_links_with_a_vector_table_and_fits() -> None:
+    if shutil.which("arm-none-eabi-gcc") is None:
+        missing("no arm-none-eabi-gcc (`make firmware` installs Debian's)")
     done = make("arm")
     assert done.returncode == 0, done.stdout + done.stderr
     assert re.search(r"text\s+data\s+bss", done.stdout), done.stdout  # the size report
