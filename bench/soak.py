@@ -13,7 +13,12 @@ checks, and prints:
   counted), and every session's stored ``sample_count`` must equal its span of loop cycles
   (the recorder's counters in ``/health``: ``samples_dropped`` must stay 0);
 - memory: the service's RSS (VmRSS) after warm-up and at the end (target: bounded);
-- every session complete: outcome ``fitted``, 4 joint metric rows.
+- every session complete: outcome ``fitted``, 4 joint metric rows;
+- the machine's own stalls over the run, from ``bench/stallprobe.c`` (compiled with ``cc`` and
+  run alongside, one real-time thread per CPU waking every 1 ms, no Python, no GIL): for each
+  missed deadline, whether the machine itself stalled at the same moment (``machine_stall``) —
+  a miss the probe also saw is the machine's (the hypervisor or the kernel), not the service's.
+  ``missed_unexplained`` (misses without such a stall) is the service's share; target 0.
 
 The last line is one JSON object of the figures.
 """
@@ -26,6 +31,9 @@ import datetime
 import json
 import os
 import platform
+import shutil
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -44,6 +52,46 @@ def _rss_mb(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     return float("nan")
+
+
+def _start_probe(tmp: Path) -> subprocess.Popen[str] | None:
+    """Compile and start the stall probe; None (and why, printed) when there is no compiler."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        print("stall probe: no C compiler, the machine's stalls are not measured", flush=True)
+        return None
+    exe = tmp / "stallprobe"
+    src = Path(__file__).with_name("stallprobe.c")
+    subprocess.run([cc, "-O2", "-pthread", "-o", str(exe), str(src)], check=True)
+    # 1 ms period, stalls over 2 ms recorded; runs until SIGTERM
+    return subprocess.Popen([str(exe), "1e9", "1000", "2000"], stdout=subprocess.PIPE, text=True)
+
+
+def _stop_probe(proc: subprocess.Popen[str] | None) -> dict[str, Any] | None:
+    """The probe's stalls [(cpu, at_s, late_ms)] and per-CPU summary."""
+    if proc is None:
+        return None
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=15)
+    stalls: list[tuple[int, float, float]] = []
+    cpus: list[dict[str, float]] = []
+    for line in out.splitlines():
+        f = line.split()
+        if f[0] == "stall":
+            stalls.append((int(f[1]), float(f[2]), float(f[3])))
+        elif f[0] == "cpu":
+            cpus.append({"cpu": int(f[1]), "wakeups": int(f[3]), "max_ms": float(f[5]),
+                         "over_1ms": int(f[7]), "over_5ms": int(f[9])})
+    return {"stalls": stalls, "cpus": cpus}
+
+
+def _machine_stall(miss: dict[str, Any], stalls: list[tuple[int, float, float]]) -> str | None:
+    """The probe's stall that overlaps this missed deadline's lateness, if any."""
+    start = float(miss["deadline_s"])
+    end = start + float(miss["late_ms"]) / 1e3
+    hits = [f"cpu {cpu} {late:.1f} ms late at +{(at - start) * 1e3:.1f} ms"
+            for cpu, at, late in stalls if at <= end and at + late / 1e3 >= start]
+    return "; ".join(hits) or None
 
 
 async def _client(url: str, key: str, stop: asyncio.Event, stats: dict[str, int]) -> None:
@@ -162,12 +210,14 @@ def main() -> int:
     port = _free_port()
     base = f"http://127.0.0.1:{port}"
     with tempfile.TemporaryDirectory(prefix="shieldcare-soak-") as tmp:
+        probe = _start_probe(Path(tmp))
         proc = _start_service(Path(tmp) / "data", port)
         try:
             res = asyncio.run(_main(base, proc.pid, args))
         finally:
             proc.terminate()
             proc.wait(15)
+            machine = _stop_probe(probe)
     sessions = res["sessions"]
     incomplete = [s for s in sessions if s.get("outcome") != "fitted"]
     rec = res["h1"].get("recorder", {})
@@ -182,8 +232,19 @@ def main() -> int:
     lp = res["h1"]["loop"]
     print(f"gc: max pause per generation {lp.get('gc_max_ms')} ms, {lp.get('gc_count')} runs; "
           f"longest cycle {lp.get('cycle_max_ms')} ms, scheduling {lp.get('scheduling')}")
-    for miss in lp.get("recent_misses", []):
+    misses = lp.get("recent_misses", [])
+    for miss in misses:
+        if machine is not None:
+            miss["machine_stall"] = _machine_stall(miss, machine["stalls"])
         print(f"  missed deadline: {miss}")
+    unexplained = None
+    if machine is not None:
+        unexplained = sum(1 for m in misses if m["machine_stall"] is None)
+        unexplained += max(0, missed - len(misses))  # older than the 20 kept: not judged
+        for c in machine["cpus"]:
+            print(f"machine (stall probe): cpu {c['cpu']}: {c['wakeups']} wake-ups, max "
+                  f"{c['max_ms']} ms late, {c['over_1ms']} over 1 ms, {c['over_5ms']} over 5 ms")
+        print(f"missed cycles the machine did not also stall for: {unexplained}")
     print(f"memory: RSS {res['rss_start_mb']:.1f} MB after warm-up → {res['rss_end_mb']:.1f} MB")
     print(f"REST: {st['rest_ok']} ok, {st['rest_errors']} errors")
     figures = {
@@ -197,7 +258,9 @@ def main() -> int:
         "rss_start_mb": round(res["rss_start_mb"], 1), "rss_end_mb": round(res["rss_end_mb"], 1),
         "rest_ok": st["rest_ok"], "rest_errors": st["rest_errors"],
         "gc_max_ms": lp.get("gc_max_ms"), "gc_count": lp.get("gc_count"),
-        "cycle_max_ms": lp.get("cycle_max_ms"), "recent_misses": lp.get("recent_misses", []),
+        "cycle_max_ms": lp.get("cycle_max_ms"), "recent_misses": misses,
+        "machine_stalls": machine["cpus"] if machine else None,
+        "missed_unexplained": unexplained,
     }
     print(json.dumps(figures))
     return 0

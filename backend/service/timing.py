@@ -109,7 +109,7 @@ class Deadlines:
             # the deadlines slept through are lost: count them, resume on the grid
             skipped = math.floor(late / self.period_s)
             self.missed += skipped
-            self._record_miss(late, skipped, body)
+            self._record_miss(late, skipped, body, now)
             self._next += skipped * self.period_s
             late -= skipped * self.period_s
         late = max(late, 0.0)
@@ -125,11 +125,16 @@ class Deadlines:
         self._cycle_start = now
         return late
 
-    def _record_miss(self, late: float, skipped: int, body: float) -> None:
+    def _record_miss(self, late: float, skipped: int, body: float, now: float) -> None:
         """What an operator (or the soak) needs to tell why a deadline was missed: when, by
-        how much, the cycle body before it, and what the garbage collector did last."""
+        how much, the cycle body before it, and what the garbage collector did last.
+
+        ``deadline_s`` is the missed deadline on the loop's clock (CLOCK_MONOTONIC in the
+        service, shared by every process on the machine), so that another process — the
+        soak's stall probe — can say whether the whole machine stalled at that moment."""
         self.recent_misses.append({
             "wall": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "deadline_s": round(now - late, 6),
             "late_ms": round(late * 1e3, 3), "skipped": skipped,
             "previous_body_ms": round(body * 1e3, 3),
             **GC_WATCH.last_before(time.perf_counter()),

@@ -44,6 +44,7 @@ def test_a_long_stall_counts_the_deadlines_slept_through_and_says_when() -> None
     (miss,) = d.recent_misses
     assert miss["skipped"] == 1 and miss["late_ms"] == pytest.approx(8.5, abs=0.01)
     assert miss["previous_body_ms"] == pytest.approx(13.5, abs=0.01)
+    assert miss["deadline_s"] == pytest.approx(100.010, abs=1e-6)  # the loop's clock
     assert {"wall", "gc_gen", "gc_ms", "gc_thread", "gc_ended_ms_before"} <= miss.keys()
     assert isinstance(miss["gc_thread"], str) and miss["gc_thread"]
     assert float(miss["gc_ended_ms_before"]) >= 0
