@@ -12,7 +12,8 @@ checks, and prints:
 - lost samples: each WebSocket client's sample numbers must be gap-free (``lost`` and gaps
   counted), and every session's stored ``sample_count`` must equal its span of loop cycles
   (the recorder's counters in ``/health``: ``samples_dropped`` must stay 0);
-- memory: the service's RSS (VmRSS) after warm-up and at the end (target: bounded);
+- memory: the service's RSS (VmRSS) after warm-up and at the end (target: bounded), and once a
+  minute in between (``rss_mb_by_minute``): where it grows and whether it levels off;
 - every session complete: outcome ``fitted``, 4 joint metric rows;
 - the machine's own stalls over the run, from ``bench/stallprobe.c`` (compiled with ``cc`` and
   run alongside, one real-time thread per CPU waking every 1 ms, no Python, no GIL): for each
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import datetime
 import json
 import os
@@ -177,6 +179,14 @@ async def _cycles(base: str, minutes: float, hold_s: float) -> dict[str, Any]:
         return {"cycles": done, "failed_cycles": failed, "sessions": sessions}
 
 
+async def _rss_series(pid: int, stop: asyncio.Event, out: list[float]) -> None:
+    """The service's RSS once a minute until ``stop``."""
+    while not stop.is_set():
+        out.append(round(_rss_mb(pid), 1))
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(stop.wait(), 60.0)
+
+
 async def _main(base: str, pid: int, args: argparse.Namespace) -> dict[str, Any]:
     async with httpx.AsyncClient(base_url=base, timeout=10) as admin:
         r = await admin.post("/api/v1/auth/login", json={"name": "bench", "password": PASSWORD})
@@ -190,14 +200,16 @@ async def _main(base: str, pid: int, args: argparse.Namespace) -> dict[str, Any]
     tasks.append(asyncio.create_task(_poll(base, key, args.rps, stop, stats)))
     await asyncio.sleep(5)
     rss_start = _rss_mb(pid)
+    series: list[float] = []
+    tasks.append(asyncio.create_task(_rss_series(pid, stop, series)))
     h0 = httpx.get(f"{base}/api/v1/health").json()
     res = await _cycles(base, args.minutes, args.hold_s)
     h1 = httpx.get(f"{base}/api/v1/health").json()
     rss_end = _rss_mb(pid)
     stop.set()
     await asyncio.gather(*tasks, return_exceptions=True)
-    return {"stats": stats, "rss_start_mb": rss_start, "rss_end_mb": rss_end, "h0": h0,
-            "h1": h1, **res}
+    return {"stats": stats, "rss_start_mb": rss_start, "rss_end_mb": rss_end, "rss": series,
+            "h0": h0, "h1": h1, **res}
 
 
 def main() -> int:
@@ -245,7 +257,8 @@ def main() -> int:
             print(f"machine (stall probe): cpu {c['cpu']}: {c['wakeups']} wake-ups, max "
                   f"{c['max_ms']} ms late, {c['over_1ms']} over 1 ms, {c['over_5ms']} over 5 ms")
         print(f"missed cycles the machine did not also stall for: {unexplained}")
-    print(f"memory: RSS {res['rss_start_mb']:.1f} MB after warm-up → {res['rss_end_mb']:.1f} MB")
+    print(f"memory: RSS {res['rss_start_mb']:.1f} MB after warm-up → {res['rss_end_mb']:.1f} MB; "
+          f"by minute {res['rss']}")
     print(f"REST: {st['rest_ok']} ok, {st['rest_errors']} errors")
     figures = {
         "bench": "soak", "date": datetime.date.today().isoformat(),
@@ -256,6 +269,7 @@ def main() -> int:
         "missed_cycles": missed, "ws_samples": st["samples"], "ws_lost": st["lost"],
         "ws_gaps": st["gaps"], "recorder": rec,
         "rss_start_mb": round(res["rss_start_mb"], 1), "rss_end_mb": round(res["rss_end_mb"], 1),
+        "rss_mb_by_minute": res["rss"],
         "rest_ok": st["rest_ok"], "rest_errors": st["rest_errors"],
         "gc_max_ms": lp.get("gc_max_ms"), "gc_count": lp.get("gc_count"),
         "cycle_max_ms": lp.get("cycle_max_ms"), "recent_misses": misses,

@@ -27,7 +27,7 @@ from backend.service.loop import ControlLoop, LoopConfig
 from device.sim.patients import get_patient
 from device.sim.plant import PlantConfig
 from device.sim_board import SimBoard
-from tests.service.test_loop import cmd, wait_state
+from tests.service.test_loop import cmd, fit_to_joint_2, wait_state
 
 CYCLE_S = 0.005
 
@@ -68,14 +68,7 @@ def fitting() -> Iterator[tuple[ControlLoop, SimBoard]]:
     loop = ControlLoop(board, LoopConfig(sim_bmi=patient.bmi))
     loop.start()
     try:
-        cmd(loop, "hatch", open=True)
-        cmd(loop, "raise")
-        wait_state(loop, "raised", 5.0)
-        cmd(loop, "fit", target_n=6.0)
-        end = time.monotonic() + 10.0
-        while loop.snapshot.joint < 2 and time.monotonic() < end:  # joint 1 fitted, pressing
-            time.sleep(0.01)
-        assert loop.snapshot.joint >= 2 and loop.snapshot.state == "fitting"
+        fit_to_joint_2(loop)  # joint 1 fitted and pressing
         yield loop, board
     finally:
         loop.stop()

@@ -53,6 +53,23 @@ def wait_state(loop: ControlLoop, state: str, timeout_s: float) -> None:
     raise AssertionError(f"not {state} after {timeout_s} s: {loop.snapshot}")
 
 
+def start_fit(loop: ControlLoop, raised_within_s: float = 5.0) -> None:
+    """Hatch open, raise, wait until raised, fit to 6 N (each command accepted)."""
+    assert cmd(loop, "hatch", open=True).ok
+    assert cmd(loop, "raise").ok
+    wait_state(loop, "raised", raised_within_s)
+    assert cmd(loop, "fit", target_n=6.0).ok
+
+
+def fit_to_joint_2(loop: ControlLoop, raised_within_s: float = 5.0) -> None:
+    """Start a fit and wait until joint 1 is fitted and pressing and joint 2 is moving."""
+    start_fit(loop, raised_within_s)
+    end = time.monotonic() + 10.0
+    while loop.snapshot.joint < 2 and time.monotonic() < end:
+        time.sleep(0.01)
+    assert loop.snapshot.joint >= 2 and loop.snapshot.state == "fitting"
+
+
 def kinds(loop: ControlLoop) -> list[str]:
     events, _, _ = loop.events.read(0)
     return [e.kind for e in events]
@@ -111,10 +128,7 @@ def test_raise_refused_while_hatch_closed_then_whole_cycle(
 
 
 def test_estop_latches_vents_and_reset_releases(loop: ControlLoop) -> None:
-    cmd(loop, "hatch", open=True)
-    cmd(loop, "raise")
-    wait_state(loop, "raised", 5.0)
-    cmd(loop, "fit", target_n=6.0)
+    start_fit(loop)
     time.sleep(1.5)  # joint 1 pressing
     reply = cmd(loop, "estop")
     assert reply.ok and reply.state == "estop"
@@ -211,10 +225,7 @@ def test_a_crashing_loop_leaves_the_shield_venting_and_says_so() -> None:
     lp = ControlLoop(board, LoopConfig(sim_bmi=patient.bmi))
     lp.start()
     try:
-        cmd(lp, "hatch", open=True)
-        cmd(lp, "raise")
-        wait_state(lp, "raised", 5.0)
-        cmd(lp, "fit", target_n=6.0)
+        start_fit(lp)
         time.sleep(1.0)
         board.broken = True
         end = time.monotonic() + 2.0

@@ -20,7 +20,7 @@ from device.emulator_control import send_control
 from device.frames import Status
 from device.serial_board import SerialBoard
 from device.sim.patients import get_patient
-from tests.service.test_loop import cmd, wait_state
+from tests.service.test_loop import cmd, fit_to_joint_2, wait_state
 
 
 class EmulatorProcess:
@@ -118,24 +118,13 @@ def test_link_loss_latches_fault_and_needs_a_person(
     wait_state(loop, "stowed", 8.0)
 
 
-def _fit_to_joint_2(loop: ControlLoop) -> None:
-    assert cmd(loop, "hatch", open=True).ok
-    assert cmd(loop, "raise").ok
-    wait_state(loop, "raised", 6.0)
-    assert cmd(loop, "fit", target_n=6.0).ok
-    end = time.monotonic() + 10.0
-    while loop.snapshot.joint < 2 and time.monotonic() < end:
-        time.sleep(0.01)
-    assert loop.snapshot.joint >= 2 and loop.snapshot.state == "fitting"
-
-
 def test_unplugged_during_a_fit_the_board_vents_by_itself(
     serial_loop: tuple[ControlLoop, EmulatorProcess],
 ) -> None:
     """Serial unplug during a fit: the board vents on its deadman 50 ms after the last command
     it got, the host latches FAULT after 3 silent cycles; nothing resumes when it is back."""
     loop, emu = serial_loop
-    _fit_to_joint_2(loop)
+    fit_to_joint_2(loop, raised_within_s=6.0)
     emu.send("disconnect")
     wait_state(loop, "fault", 2.0)
     fault = loop.snapshot.fault
@@ -155,7 +144,7 @@ def test_garbage_on_the_line_during_a_fit_changes_nothing(
 ) -> None:
     """Garbage on the line: skipped and counted, no fault, the fit goes on."""
     loop, emu = serial_loop
-    _fit_to_joint_2(loop)
+    fit_to_joint_2(loop, raised_within_s=6.0)
     for _ in range(5):
         emu.send("garbage 200")
         time.sleep(0.05)
