@@ -24,7 +24,8 @@ services:
       SHIELDCARE_DATABASE_URL: sqlite:////data/shieldcare.db
     ulimits:
       rtprio: 20    # SCHED_FIFO up to priority 20 for the control loop thread
-      nice: 30      # or a nice value down to -10 where real-time is refused
+      nice: 30      # nice values down to -10: the service's other threads at -5 (service_nice),
+                    # the loop at -10 where real-time is refused
     restart: unless-stopped
 
 volumes:

@@ -78,7 +78,11 @@ class Settings(BaseSettings):
     #: garbage collection: "auto" (the interpreter's, after a freeze at start) or "paced" (the
     #: loop runs it in its own slack; docs/PERFORMANCE.md compares them)
     loop_gc: Literal["auto", "paced"] = "auto"
-    #: how much lower than the control loop the web threads run (nice steps; 0: the same)
+    #: the nice value of the service's other threads (web, recorder), which share the
+    #: interpreter lock with the loop: below ordinary programs so that one holding it is not
+    #: preempted (priority.lift_threads; needs CAP_SYS_NICE or a nice rlimit; 0: leave them)
+    service_nice: int = Field(-5, ge=-20, le=0)
+    #: how much lower than that the web threads run (nice steps; 0: the same)
     web_nice: int = Field(0, ge=0, le=19)
     cors_origins: list[str] = Field(default_factory=list)  #: empty: CORS off
     session_ttl_s: int = Field(12 * 3600, ge=60)

@@ -234,11 +234,12 @@ def main() -> int:
     incomplete = [s for s in sessions if s.get("outcome") != "fitted"]
     rec = res["h1"].get("recorder", {})
     missed = res["h1"]["loop"]["missed"] - res["h0"]["loop"]["missed"]
+    late = res["h1"]["loop"].get("late_cycles", 0) - res["h0"]["loop"].get("late_cycles", 0)
     st = res["stats"]
     print(f"cycles: {res['cycles']} done, {res['failed_cycles']} failed; sessions stored "
           f"{len(sessions)}, not fitted {len(incomplete)}")
-    print(f"loop: missed {missed} cycles; p99 lateness {res['h1']['loop']['late_p99_ms']} ms "
-          f"(last 60 s)")
+    print(f"loop: missed {missed} cycles, {late} started over 1 ms late; p99 lateness "
+          f"{res['h1']['loop']['late_p99_ms']} ms (last 60 s)")
     print(f"samples: WebSocket {st['samples']} received, lost {st['lost']}, gaps {st['gaps']}; "
           f"recorder {rec}")
     lp = res["h1"]["loop"]
@@ -266,7 +267,8 @@ def main() -> int:
         "minutes": args.minutes, "clients": args.clients, "rps": args.rps,
         "cycles": res["cycles"], "failed_cycles": res["failed_cycles"],
         "sessions": len(sessions), "sessions_not_fitted": len(incomplete),
-        "missed_cycles": missed, "ws_samples": st["samples"], "ws_lost": st["lost"],
+        "missed_cycles": missed, "late_cycles_over_1ms": late,
+        "ws_samples": st["samples"], "ws_lost": st["lost"],
         "ws_gaps": st["gaps"], "recorder": rec,
         "rss_start_mb": round(res["rss_start_mb"], 1), "rss_end_mb": round(res["rss_end_mb"], 1),
         "rss_mb_by_minute": res["rss"],

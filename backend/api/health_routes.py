@@ -38,7 +38,9 @@ def health(request: Request) -> dict[str, Any]:
             "control_on": not snap.board_needs_ack,
             "link_losses": link.link_losses if link else 0,
         }
+        runtime = getattr(request.app.state, "runtime", None)
         loop_info = {"running": loop.alive, "scheduling": loop.scheduling,
+                     "threads_priority": getattr(runtime, "threads_priority", None),
                      **loop.timing.snapshot().as_dict(), **GC_WATCH.as_dict(),
                      "recent_misses": list(loop.timing.recent_misses)}
         if not loop.alive:

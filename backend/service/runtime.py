@@ -12,6 +12,7 @@ import logging
 import os
 import threading
 
+from backend.service import priority
 from backend.service.loop import ControlLoop, LoopConfig
 from backend.service.recorder import Recorder, actor_kind
 from backend.settings import Settings
@@ -60,9 +61,12 @@ class Runtime:
             ),
         )
         self.recorder = Recorder(audit.db, self.loop.samples, self.loop.events, audited=AUDITED)
+        #: what the service's other threads got (priority.lift_threads), for GET /health
+        self.threads_priority = "not started"
 
     def start(self) -> None:
         """Mark the sessions a dead process left open ``interrupted``; connect the board and
+        give the service's threads ``settings.service_nice`` (priority.lift_threads);
         start the loop thread (raises BoardError) and the recorder; then lower the
         calling thread's priority (``settings.web_nice``) — the web side's event loop, whose
         worker threads inherit it — so that on a busy machine the scheduler wakes the control
@@ -71,6 +75,9 @@ class Runtime:
             self.recorder.recover()
         except Exception:  # not fatal: they are marked at the next start
             log.exception("could not mark the sessions left open as interrupted")
+        # before the threads start, so that the recorder and the loop (until it turns
+        # real-time) inherit it; the web side's workers inherit it from this thread
+        self.threads_priority = priority.lift_threads(self.settings.service_nice)
         self.loop.start()
         self.recorder.start()
         nice = self.settings.web_nice

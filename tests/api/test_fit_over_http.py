@@ -4,10 +4,19 @@ stowed, the forces arriving on the WebSocket (issue 4, "what it must show")."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from typing import Any
 
 from tests.api.conftest import Api
+
+
+def _may_raise_priority() -> bool:
+    """Whether a process here may take nice −5 (CAP_SYS_NICE or a nice rlimit), tried in a
+    throwaway child so this one keeps its own."""
+    probe = "import os; os.setpriority(os.PRIO_PROCESS, 0, -5)"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
 
 
 def wait_state(api: Api, state: str, timeout_s: float) -> dict[str, Any]:
@@ -76,6 +85,9 @@ def test_whole_fit_over_http_with_live_forces(api: Api) -> None:
     health = api.client.get("/api/v1/health").json()
     assert health["status"] == "ok" and health["board"]["connected"]
     assert health["loop"]["rate_hz"] > 190
+    # the web and recorder threads below ordinary programs (or, unprivileged, why not)
+    prio = health["loop"]["threads_priority"]
+    assert (prio == "nice -5") if _may_raise_priority() else prio.startswith("refused")
 
 
 def test_estop_from_every_role_and_reset_by_supervisor(api: Api) -> None:
