@@ -87,13 +87,28 @@ def _stop_probe(proc: subprocess.Popen[str] | None) -> dict[str, Any] | None:
     return {"stalls": stalls, "cpus": cpus}
 
 
+#: a machine stall explains a miss when the machine resumed no earlier than this before the
+#: loop woke (the probe wakes on a 1 ms grid); one that ended sooner leaves a delay unexplained
+RESUME_TOLERANCE_S = 0.001
+
+
 def _machine_stall(miss: dict[str, Any], stalls: list[tuple[int, float, float]]) -> str | None:
-    """The probe's stall that overlaps this missed deadline's lateness, if any."""
-    start = float(miss["deadline_s"])
-    end = start + float(miss["late_ms"]) / 1e3
-    hits = [f"cpu {cpu} {late:.1f} ms late at +{(at - start) * 1e3:.1f} ms"
-            for cpu, at, late in stalls if at <= end and at + late / 1e3 >= start]
+    """The probe's stalls that explain this missed deadline: begun before the loop woke, and
+    lasting until (within ``RESUME_TOLERANCE_S``) it woke — the loop resumed with the machine."""
+    deadline = float(miss["deadline_s"])
+    woke = deadline + float(miss["late_ms"]) / 1e3
+    hits = [f"cpu {cpu}: {late:.1f} ms from {(at - deadline) * 1e3:+.1f} ms"
+            for cpu, at, late in stalls
+            if at <= woke and at + late / 1e3 >= woke - RESUME_TOLERANCE_S]
     return "; ".join(hits) or None
+
+
+def _unexplained(misses: list[dict[str, Any]], missed: int) -> int:
+    """Missed deadlines no machine stall explains: a record covers ``skipped`` deadlines, and
+    deadlines missed beyond the records kept (the last 20) count as unexplained (not judged)."""
+    judged = sum(int(m["skipped"]) for m in misses)
+    return sum(int(m["skipped"]) for m in misses if m.get("machine_stall") is None) + max(
+        0, missed - judged)
 
 
 async def _client(url: str, key: str, stop: asyncio.Event, stats: dict[str, int]) -> None:
@@ -202,6 +217,7 @@ async def _main(base: str, pid: int, args: argparse.Namespace) -> dict[str, Any]
     rss_start = _rss_mb(pid)
     series: list[float] = []
     tasks.append(asyncio.create_task(_rss_series(pid, stop, series)))
+    t0 = time.monotonic()  # CLOCK_MONOTONIC, the loop's clock: misses before it are not counted
     h0 = httpx.get(f"{base}/api/v1/health").json()
     res = await _cycles(base, args.minutes, args.hold_s)
     h1 = httpx.get(f"{base}/api/v1/health").json()
@@ -209,7 +225,7 @@ async def _main(base: str, pid: int, args: argparse.Namespace) -> dict[str, Any]
     stop.set()
     await asyncio.gather(*tasks, return_exceptions=True)
     return {"stats": stats, "rss_start_mb": rss_start, "rss_end_mb": rss_end, "rss": series,
-            "h0": h0, "h1": h1, **res}
+            "t0": t0, "h0": h0, "h1": h1, **res}
 
 
 def main() -> int:
@@ -245,15 +261,15 @@ def main() -> int:
     lp = res["h1"]["loop"]
     print(f"gc: max pause per generation {lp.get('gc_max_ms')} ms, {lp.get('gc_count')} runs; "
           f"longest cycle {lp.get('cycle_max_ms')} ms, scheduling {lp.get('scheduling')}")
-    misses = lp.get("recent_misses", [])
+    # the misses of the measured run (not those of the warm-up before h0)
+    misses = [m for m in lp.get("recent_misses", []) if float(m["deadline_s"]) >= res["t0"]]
     for miss in misses:
         if machine is not None:
             miss["machine_stall"] = _machine_stall(miss, machine["stalls"])
         print(f"  missed deadline: {miss}")
     unexplained = None
     if machine is not None:
-        unexplained = sum(1 for m in misses if m["machine_stall"] is None)
-        unexplained += max(0, missed - len(misses))  # older than the 20 kept: not judged
+        unexplained = _unexplained(misses, missed)
         for c in machine["cpus"]:
             print(f"machine (stall probe): cpu {c['cpu']}: {c['wakeups']} wake-ups, max "
                   f"{c['max_ms']} ms late, {c['over_1ms']} over 1 ms, {c['over_5ms']} over 5 ms")
