@@ -260,7 +260,8 @@ def main() -> int:
           f"recorder {rec}")
     lp = res["h1"]["loop"]
     print(f"gc: max pause per generation {lp.get('gc_max_ms')} ms, {lp.get('gc_count')} runs; "
-          f"longest cycle {lp.get('cycle_max_ms')} ms, scheduling {lp.get('scheduling')}")
+          f"longest cycle {lp.get('cycle_max_ms')} ms, scheduling {lp.get('scheduling')}, "
+          f"other threads {lp.get('threads_priority')}")
     # the misses of the measured run (not those of the warm-up before h0)
     misses = [m for m in lp.get("recent_misses", []) if float(m["deadline_s"]) >= res["t0"]]
     for miss in misses:
@@ -290,7 +291,8 @@ def main() -> int:
         "rss_mb_by_minute": res["rss"],
         "rest_ok": st["rest_ok"], "rest_errors": st["rest_errors"],
         "gc_max_ms": lp.get("gc_max_ms"), "gc_count": lp.get("gc_count"),
-        "cycle_max_ms": lp.get("cycle_max_ms"), "recent_misses": misses,
+        "cycle_max_ms": lp.get("cycle_max_ms"), "scheduling": lp.get("scheduling"),
+        "threads_priority": lp.get("threads_priority"), "recent_misses": misses,
         "machine_stalls": machine["cpus"] if machine else None,
         "missed_unexplained": unexplained,
     }
