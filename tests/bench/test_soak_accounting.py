@@ -9,9 +9,8 @@ import signal
 import time
 from pathlib import Path
 
-import pytest
-
 from bench.soak import _machine_stall, _start_probe, _stop_probe, _unexplained
+from tests.firmware.conftest import missing
 
 
 def _miss(deadline_s: float, late_ms: float, skipped: int = 1) -> dict[str, object]:
@@ -38,9 +37,9 @@ def test_unexplained_counts_skipped_deadlines_and_those_beyond_the_records() -> 
     assert _unexplained([explained], 4) == 3  # 3 missed with no record kept: not judged
 
 
-@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                    reason="no C compiler for bench/stallprobe.c")
 def test_the_probe_sees_the_machine_stop(tmp_path: Path) -> None:
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        missing("no C compiler for bench/stallprobe.c")  # fails under `make test`
     probe = _start_probe(tmp_path)
     assert probe is not None
     try:
