@@ -131,6 +131,12 @@ def _add_run_arguments(p: argparse.ArgumentParser, default_strategies: str) -> N
         metavar="N",
         help="worker processes (default 2)",
     )
+    p.add_argument(
+        "--no-lag-predictor",
+        action="store_true",
+        help="run the laws as the paper has them, without the sequencer's lag predictor "
+        "(docs/CONTROL.md)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON document, nothing else")
 
 
@@ -298,6 +304,7 @@ def _settings(args: argparse.Namespace, **extra: Any) -> Any:
         target_n=args.target if args.target is not None else DEFAULT_TARGET_N,
         hold_s=args.hold_s,
         seed=args.seed,
+        lag_predictor=not args.no_lag_predictor,
         **extra,
     )
 

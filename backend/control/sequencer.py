@@ -112,6 +112,7 @@ class JointCtl:
         self.limited = False  #: the soft force limit has acted on this joint
         self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
         self.trim_failures = 0  #: re-trims in a row that timed out
+        self.angle_contact = 0.0  #: measured angle at contact (deg)
 
 
 class FitSequencer:
@@ -376,7 +377,8 @@ class FitSequencer:
                         jc.joint,
                     )
         elif ph in (JointPhase.REGULATE, JointPhase.TRIM):
-            e = jc.law.update(f, self.target_n, DT_S)
+            fb = self._predicted_force(jc, f, angle) if ph is JointPhase.REGULATE else f
+            e = jc.law.update(fb, self.target_n, DT_S)
             jc.cmd_deg = min(max(jc.ref_deg - math.degrees(e), 0.0), rng)
             band = (
                 sp.lock_band_frac * self.target_n if ph is JointPhase.REGULATE else sp.trim_band_n
@@ -439,11 +441,31 @@ class FitSequencer:
                 self._emit(t_s, "joint_retracted", jc.joint, f"joint {jc.joint} retracted")
                 self._next_retract(t_s, jc.joint)
 
+    def _predicted_force(self, jc: JointCtl, f: float, angle: float) -> float:
+        """The force the law regulates after contact (N): f plus what the lag still holds.
+
+        In contact the piston trails its command by θ_c − θ (deg); when it catches up the body
+        gives k̂·(θ_c − θ) more, k̂ (N/deg) being ``predict_slope`` × the secant stiffness
+        force_c / (θ − θ_contact) since contact. The law sees ``predict_gain`` of that in
+        advance, so it stops pressing before the force arrives rather than after (the
+        overshoot of the lagging pneumatic loop against stiff tissue). It only ever adds: with
+        no lag, a retreating piston, too little deflection yet to estimate k̂ (0.01°) or a
+        non-finite angle, the law sees f itself, so the steady state is unchanged.
+        """
+        sp = self._sp
+        deflection = angle - jc.angle_contact
+        lag = jc.cmd_deg - angle
+        if not (sp.predict_gain > 0.0 and deflection > 0.01 and lag > 0.0):
+            return f
+        k_hat = sp.predict_slope * max(jc.force_c, 0.0) / deflection
+        return f + sp.predict_gain * k_hat * lag
+
     def _on_contact(self, jc: JointCtl, angle: float, t_s: float) -> None:
         came_from_search = jc.phase is JointPhase.SEARCH
         jc.phase = JointPhase.REGULATE
         jc.t_contact = t_s
         jc.t_phase = t_s
+        jc.angle_contact = angle
         sp = self._sp
         if not came_from_search or (sp.reanchor_frac > 0.0 and not jc.law.adaptive):
             # anchor the reference at the measured contact angle (x̂_e, eq. 3), moved

@@ -93,6 +93,7 @@ class RunSettings:
     noise_rms_n: float = DEFAULT_NOISE_RMS_N
     tissue_scale: float = 1.0
     breathing_scale: float = 1.0
+    lag_predictor: bool = True  #: the sequencer's lag predictor (off: the paper's bare laws)
 
     def plant_config(self) -> PlantConfig:
         """The simulated world: shield raised, this seed, noise and tissue/breathing scales."""
@@ -105,9 +106,13 @@ class RunSettings:
         )
 
     def control_params(self, strategy: Strategy) -> ControlParams:
-        """The default control settings with this strategy and target (nothing else changed)."""
+        """The default control settings with this strategy and target (and the lag predictor
+        off if asked; nothing else changed)."""
         base = ControlParams()
-        seq = base.sequencer.model_copy(update={"target_n": self.target_n})
+        update: dict[str, Any] = {"target_n": self.target_n}
+        if not self.lag_predictor:
+            update["predict_gain"] = 0.0
+        seq = base.sequencer.model_copy(update=update)
         return base.model_copy(update={"strategy": strategy, "sequencer": seq})
 
     def as_dict(self) -> dict[str, Any]:

@@ -148,3 +148,64 @@ def test_a_sensor_stuck_at_zero_on_the_single_p4_is_caught_by_the_joint_lagging(
     _drive(plant, seq, 25.0, until=lambda s: s.phase in (Phase.VENTING, Phase.RETRACTED))
     assert seq.phase is Phase.VENTING
     assert "joint 4 is held back" in (seq.abort_reason or "")
+
+
+def _regulating(gain=0.5, slope=2.0):
+    params = ControlParams()
+    seq_p = params.sequencer.model_copy(update={"predict_gain": gain, "predict_slope": slope})
+    seq = FitSequencer(params.model_copy(update={"sequencer": seq_p}))
+    jc = seq.joints[0]
+    jc.phase = JointPhase.REGULATE
+    jc.angle_contact = 10.0
+    jc.force_c = 3.0
+    jc.cmd_deg = 10.3
+    return seq, jc
+
+
+def test_lag_predictor_adds_what_the_piston_still_owes():
+    seq, jc = _regulating()
+    # deflection 0.2° at 3 N: secant 15 N/deg, k̂ = 2 × 15; lag 0.1° → +0.5 × 30 × 0.1 = 1.5 N
+    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 1.5)
+    seq, jc = _regulating(gain=1.0, slope=1.0)
+    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 1.5)
+
+
+@pytest.mark.parametrize(
+    ("gain", "angle", "cmd"),
+    [
+        (0.0, 10.2, 10.3),  # off
+        (0.5, 10.2, 10.2),  # no lag
+        (0.5, 10.2, 10.1),  # piston ahead of its command (retreating): never subtracts
+        (0.5, 10.005, 10.3),  # too little deflection yet to estimate k̂
+        (0.5, math.nan, 10.3),  # no angle
+    ],
+)
+def test_lag_predictor_passes_the_force_through_otherwise(gain, angle, cmd):
+    seq, jc = _regulating(gain=gain)
+    jc.cmd_deg = cmd
+    assert seq._predicted_force(jc, 2.9, angle) == 2.9
+
+
+def test_lag_predictor_takes_the_overshoot_out_on_stiff_tissue():
+    """person3's joint 1 against tissue ×1.5 rings to ~12 % without the predictor."""
+    peaks = {}
+    for gain in (0.0, 0.5):
+        p = get_patient("person3")
+        plant = ShieldPlant(p, PlantConfig(start_raised=True, tissue_scale=1.5))
+        params = ControlParams()
+        seq_p = params.sequencer.model_copy(update={"predict_gain": gain})
+        params = params.model_copy(update={"sequencer": seq_p})
+        seq = FitSequencer(params, expected_contact_deg(p.bmi))
+        seq.start_fit(0.0)
+        peak = 0.0
+
+        def track(s, plant=plant):
+            nonlocal peak
+            peak = max(peak, plant.joint_true_force_n(1))
+            return s.joints[0].phase is JointPhase.LOCKED
+
+        _drive(plant, seq, 6.0, until=track)
+        assert seq.joints[0].phase is JointPhase.LOCKED
+        peaks[gain] = peak
+    assert peaks[0.0] > 6.0 * 1.08  # the lagging loop overshoots this stiff body
+    assert peaks[0.5] < 6.0 * 1.02  # the predictor stops the press before the force arrives

@@ -110,7 +110,20 @@ def test_json_summary_paper_and_config(small_doc: dict[str, Any]) -> None:
     assert cfg["strategies"] == ["favic", "cic"]
     assert cfg["patients"] == ["person1", "person2"]
     assert cfg["hold_s"] == 1.0 and cfg["target_n"] == 6.0
+    assert cfg["lag_predictor"] is True
     assert small_doc["figures"] == []
+
+
+def test_no_lag_predictor_runs_the_bare_laws(capsys: pytest.CaptureFixture[str]) -> None:
+    """person3 against tissue ×1.5: the bare law rings, the predictor takes it out."""
+    worst = {}
+    for extra in ([], ["--no-lag-predictor"]):
+        argv = ["compare", "--only", "person3", "--strategies", "favic", "--hold-s", "0.5"]
+        code, out, err = run_cli(capsys, *argv, "--tissue-scale", "1.5", "--json", *extra)
+        assert code == 0, err
+        doc = parse(out)
+        worst[doc["config"]["lag_predictor"]] = doc["summary"]["favic"]["overshoot_pct"]["max"]
+    assert worst[False] > 5.0 > 2.0 > worst[True]
 
 
 def test_nan_becomes_null() -> None:

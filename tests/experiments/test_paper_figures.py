@@ -7,12 +7,16 @@ regression shows; docs/CONTROL.md reports the gap.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from backend.control.params import ControlParams, Strategy
 from backend.experiments.run import FitRun, run_fit
 from device.sim.patients import TABLE2_PATIENTS
+from device.sim.plant import PlantConfig
+from device.sim.sensors import SensorModel
 
 
 @pytest.fixture(scope="module")
@@ -65,3 +69,44 @@ def test_paper_ordering_of_overshoot_and_steady_error(runs: dict[str, list[FitRu
     # steady error: |F_ss − target| averaged over joints; CIC's is the largest
     err = {s: np.abs(_joint(r, "f_ss_n") - 6.0).mean() for s, r in runs.items()}
     assert err["cic"] > 3 * max(err["avic"], err["favic"])
+
+
+def test_paper_ordering_holds_for_the_bare_laws_too() -> None:
+    """With the lag predictor off (the laws as the paper has them) the ordering is the same."""
+    mean_ov = {}
+    for s in (Strategy.CIC, Strategy.AVIC, Strategy.FAVIC):
+        base = ControlParams(strategy=s)
+        params = base.model_copy(
+            update={"sequencer": base.sequencer.model_copy(update={"predict_gain": 0.0})}
+        )
+        fits = [run_fit(p, params, hold_s=0.5) for p in TABLE2_PATIENTS]
+        mean_ov[s.value] = _joint(fits, "overshoot_pct").mean()
+    assert mean_ov["cic"] > mean_ov["avic"] > mean_ov["favic"]
+
+
+@pytest.mark.parametrize(
+    ("tissue", "breathing", "noise", "limit_pct"),
+    [
+        (0.3, 1.0, 0.1, 5.0),
+        (2.0, 1.0, 0.1, 5.0),
+        (1.0, 3.0, 0.1, 5.0),
+        (1.0, 1.0, 0.3, 5.0),
+        (3.0, 1.0, 0.1, 30.0),
+    ],
+)
+def test_favic_robust_beyond_table_2(
+    tissue: float, breathing: float, noise: float, limit_pct: float
+) -> None:
+    """Issue 2's sweep: every joint that completes stays under the overshoot limit, and no
+    force ever passes 8 N (a joint vented by a fault has no settled force to measure)."""
+    cfg = PlantConfig(
+        start_raised=True,
+        tissue_scale=tissue,
+        breathing_scale=breathing,
+        sensors=dataclasses.replace(SensorModel(), noise_rms_n=noise),
+    )
+    fits = [run_fit(p, ControlParams(), cfg, hold_s=2.0, record=False) for p in TABLE2_PATIENTS]
+    ov = _joint(fits, "overshoot_pct")
+    assert np.isfinite(ov).sum() >= 20  # most joints complete even at the extremes
+    assert np.nanmax(ov) < limit_pct
+    assert max(float(np.max(r.true_force_n)) for r in fits) <= 8.0
