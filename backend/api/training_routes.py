@@ -12,7 +12,11 @@ returns the curves and the metric table (the paper's Fig. 7 and 8).
 from __future__ import annotations
 
 import asyncio
+import ctypes
+import multiprocessing
 import os
+import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Literal
 
@@ -141,15 +145,47 @@ def get_debrief(request: Request, principal: Viewer) -> dict[str, Any]:
     return debrief(run, info)
 
 
-def _init_worker() -> None:  # pragma: no cover - runs in the worker process
+def _init_worker(service_pid: int) -> None:  # pragma: no cover - runs in the worker process
     os.nice(10)  # below the service: a comparison never takes the control loop's CPU
+    _die_with(service_pid)
+
+
+def _die_with(service_pid: int) -> None:  # pragma: no cover - runs in the worker process
+    """Linux: have the kernel kill this worker when the service dies, however it dies (a
+    SIGKILL leaves no time to stop the pool), so no orphan keeps running."""
+    if sys.platform != "linux":
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != service_pid:  # the service died before the prctl took effect
+        os._exit(0)
 
 
 def _pool() -> ProcessPoolExecutor:
     global _POOL
     if _POOL is None:
-        _POOL = ProcessPoolExecutor(max_workers=1, initializer=_init_worker)
+        # spawn, not fork: a forked child of the service would inherit its listening socket
+        # (an orphan then holds the port, and a restarted service cannot bind it), uvicorn's
+        # signal handlers (it would ignore SIGTERM) and any lock another thread held
+        _POOL = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker,
+            initargs=(os.getpid(),),
+        )
     return _POOL
+
+
+def shutdown_pool() -> None:
+    """Stop the comparison worker (the service is stopping): queued comparisons are dropped,
+    a running one ends with the process (the worker dies with the service in any case)."""
+    global _POOL
+    pool, _POOL = _POOL, None
+    if pool is not None:
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 @router.post("/training/compare", summary="CIC, AVIC and FAVIC on one patient, overlaid")
