@@ -74,7 +74,7 @@ def create_app(settings: Settings | None = None, *, board: object | None = None)
         try:
             yield
         finally:
-            training_routes.shutdown_pool()
+            training_routes.shutdown_pool(app)
             await asyncio.to_thread(runtime.stop)
             db.dispose()
 

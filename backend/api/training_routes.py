@@ -18,9 +18,10 @@ import os
 import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, FastAPI, Request
 from pydantic import BaseModel, ConfigDict, Field
 
 from backend.api.command_routes import _submit, control_loop
@@ -32,7 +33,6 @@ from backend.service.training import SCENARIOS, SPEEDS, custom_patient
 from device.sim.patients import TABLE2_PATIENTS, VirtualPatient, get_patient
 
 router = APIRouter(tags=["training"])
-_POOL: ProcessPoolExecutor | None = None
 
 
 class CustomBody(BaseModel):
@@ -152,48 +152,64 @@ def _init_worker(service_pid: int) -> None:  # pragma: no cover - runs in the wo
 
 def _die_with(service_pid: int) -> None:  # pragma: no cover - runs in the worker process
     """Linux: have the kernel kill this worker when the service dies, however it dies (a
-    SIGKILL leaves no time to stop the pool), so no orphan keeps running."""
+    SIGKILL leaves no time to stop the pool), so no orphan keeps running. The kernel acts when
+    the thread that started the worker ends: the event loop's, which under ``shieldcare serve``
+    is the main thread; if another thread started it, the next comparison starts a new one."""
     if sys.platform != "linux":
         return
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+            return
     except (OSError, AttributeError):
         return
     if os.getppid() != service_pid:  # the service died before the prctl took effect
         os._exit(0)
 
 
-def _pool() -> ProcessPoolExecutor:
-    global _POOL
-    if _POOL is None:
+def _pool(app: FastAPI) -> ProcessPoolExecutor:
+    """This app's comparison worker, started on first use (one per app: tests build several)."""
+    pool: ProcessPoolExecutor | None = getattr(app.state, "compare_pool", None)
+    if pool is None:
         # spawn, not fork: a forked child of the service would inherit its listening socket
         # (an orphan then holds the port, and a restarted service cannot bind it), uvicorn's
         # signal handlers (it would ignore SIGTERM) and any lock another thread held
-        _POOL = ProcessPoolExecutor(
+        pool = app.state.compare_pool = ProcessPoolExecutor(
             max_workers=1,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_init_worker,
             initargs=(os.getpid(),),
         )
-    return _POOL
+    return pool
 
 
-def shutdown_pool() -> None:
-    """Stop the comparison worker (the service is stopping): queued comparisons are dropped,
-    a running one ends with the process (the worker dies with the service in any case)."""
-    global _POOL
-    pool, _POOL = _POOL, None
+def shutdown_pool(app: FastAPI) -> None:
+    """Stop the app's comparison worker (the service is stopping, or the worker died): queued
+    comparisons are dropped, a running one ends with the process."""
+    pool: ProcessPoolExecutor | None = getattr(app.state, "compare_pool", None)
+    app.state.compare_pool = None
     if pool is not None:
         pool.shutdown(wait=False, cancel_futures=True)
 
 
 @router.post("/training/compare", summary="CIC, AVIC and FAVIC on one patient, overlaid")
-async def compare(body: CompareIn, principal: Caregiver) -> dict[str, Any]:
+async def compare(request: Request, body: CompareIn, principal: Caregiver) -> dict[str, Any]:
     from backend.service.compare_run import compare_curves
 
     patient = _patient(body.patient, body.custom)
     loop = asyncio.get_running_loop()
-    return await loop.run_in_executor(
-        _pool(), compare_curves, patient, [s.value for s in body.strategies], body.target_n,
-        body.hold_s)
+    args = (patient, [s.value for s in body.strategies], body.target_n, body.hold_s)
+    for attempt in range(2):
+        try:
+            result: dict[str, Any] = await loop.run_in_executor(
+                _pool(request.app), compare_curves, *args)
+            return result
+        except BrokenProcessPool:
+            # the worker died (killed, out of memory, the thread that started it ended):
+            # start a new one once; a second death is reported, not retried forever
+            shutdown_pool(request.app)
+            if attempt:
+                raise Problem(503, "the comparison worker stopped unexpectedly; try again, "
+                              "and if it keeps failing, restart the service") from None
+    raise AssertionError("unreachable")
+

@@ -104,12 +104,12 @@ class SequencerParams(BaseModel):
     search_margin_deg: float = Field(1.2, ge=0, le=20)
     seed_phi_k: bool = True
     #: lag predictor (docs/CONTROL.md "Lag predictor"): while regulating after contact the law
-    #: sees f + predict_gain·k̂·(θ_c − θ), the force the joint will add once the piston catches
-    #: up with its command; 0 turns it off (the laws as in the paper)
-    predict_gain: float = Field(0.5, ge=0, le=3)
-    #: k̂ = predict_slope × the secant stiffness since contact (N/deg): a stiffening body's local
-    #: slope exceeds its secant (×2 for a force that grows with the square of the indentation)
-    predict_slope: float = Field(2.0, ge=0, le=5)
+    #: sees f + predict_gain·k̂·lag, the force the joint will add once the piston catches up
+    #: with its command (k̂ the secant stiffness since contact, N/deg; lag the part of
+    #: θ_c − θ the moving piston can still close within predict_horizon_s); 0 turns it off
+    #: (the laws as in the paper)
+    predict_gain: float = Field(1.0, ge=0, le=5)
+    predict_horizon_s: float = Field(0.1, gt=0, le=1)
     #: a searching joint lagging its command by more than this (deg) for ``blocked_s`` while
     #: no sensor reads contact is pressing on something unseen: vent (a sensor fault)
     blocked_lag_deg: float = Field(0.4, gt=0, le=5)

@@ -42,6 +42,7 @@ VENT_VALVE_V = 0.0  #: valve fully open toward retraction
 ALL_JOINTS_MASK = (1 << N_JOINTS) - 1
 VENTED_DEG = 0.3  #: every joint below this angle: venting is complete
 VENT_FIRST_S = 0.15  #: the tripped joint vents alone for this long (or until it is released)
+_SPEED_ALPHA = DT_S / (0.02 + DT_S)  #: the lag predictor's 20 ms low-pass of the joint speed
 
 
 class Phase(StrEnum):
@@ -113,6 +114,9 @@ class JointCtl:
         self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
         self.trim_failures = 0  #: re-trims in a row that timed out
         self.angle_contact = 0.0  #: measured angle at contact (deg)
+        self.force_contact = 0.0  #: force_c at contact (N)
+        self.angle_prev = 0.0  #: last sample's angle while regulating (deg)
+        self.speed_f = 0.0  #: low-passed joint speed while regulating (deg/s)
 
 
 class FitSequencer:
@@ -444,20 +448,27 @@ class FitSequencer:
     def _predicted_force(self, jc: JointCtl, f: float, angle: float) -> float:
         """The force the law regulates after contact (N): f plus what the lag still holds.
 
-        In contact the piston trails its command by θ_c − θ (deg); when it catches up the body
-        gives k̂·(θ_c − θ) more, k̂ (N/deg) being ``predict_slope`` × the secant stiffness
-        force_c / (θ − θ_contact) since contact. The law sees ``predict_gain`` of that in
-        advance, so it stops pressing before the force arrives rather than after (the
-        overshoot of the lagging pneumatic loop against stiff tissue). It only ever adds: with
-        no lag, a retreating piston, too little deflection yet to estimate k̂ (0.01°) or a
-        non-finite angle, the law sees f itself, so the steady state is unchanged.
+        In contact the piston trails its command by θ_c − θ (deg); as it catches up the body
+        gives about k̂ more per degree, k̂ (N/deg) the secant stiffness since contact,
+        (force_c − force at contact) / (θ − θ_contact). Only the part of the lag the piston is
+        closing counts: at most its speed (deg/s, 20 ms low-pass) × ``predict_horizon_s``, so a
+        piston at rest short of its command (stiction, the valve's deadband) predicts nothing
+        and cannot bias the force the joint settles at. The law sees ``predict_gain`` × that
+        in advance and stops pressing before the force arrives rather than after (the overshoot
+        of the lagging pneumatic loop against stiff tissue). It only ever adds; with no lag, a
+        piston at rest or retreating, too little deflection yet to estimate k̂ (0.01°) or a
+        non-finite angle, the law sees f itself.
         """
         sp = self._sp
+        speed = (angle - jc.angle_prev) / DT_S
+        jc.angle_prev = angle
+        if speed == speed:  # not NaN: a bad angle sample must not poison the filter
+            jc.speed_f += _SPEED_ALPHA * (speed - jc.speed_f)
         deflection = angle - jc.angle_contact
-        lag = jc.cmd_deg - angle
+        lag = min(jc.cmd_deg - angle, jc.speed_f * sp.predict_horizon_s)
         if not (sp.predict_gain > 0.0 and deflection > 0.01 and lag > 0.0):
             return f
-        k_hat = sp.predict_slope * max(jc.force_c, 0.0) / deflection
+        k_hat = max(jc.force_c - jc.force_contact, 0.0) / deflection
         return f + sp.predict_gain * k_hat * lag
 
     def _on_contact(self, jc: JointCtl, angle: float, t_s: float) -> None:
@@ -465,7 +476,9 @@ class FitSequencer:
         jc.phase = JointPhase.REGULATE
         jc.t_contact = t_s
         jc.t_phase = t_s
-        jc.angle_contact = angle
+        jc.angle_contact = jc.angle_prev = angle
+        jc.force_contact = jc.force_c
+        jc.speed_f = 0.0
         sp = self._sp
         if not came_from_search or (sp.reanchor_frac > 0.0 and not jc.law.adaptive):
             # anchor the reference at the measured contact angle (x̂_e, eq. 3), moved

@@ -150,46 +150,73 @@ def test_a_sensor_stuck_at_zero_on_the_single_p4_is_caught_by_the_joint_lagging(
     assert "joint 4 is held back" in (seq.abort_reason or "")
 
 
-def _regulating(gain=0.5, slope=2.0):
+def _regulating(gain=1.0, angle=10.2, speed_deg_s=2.0):
+    """Joint 1 regulating: touched at 10.0° with 0.2 N, now at ``angle`` with 3.2 N (force_c),
+    commanded to 10.3°, its piston moving at ``speed_deg_s`` (steady, so the filter holds it)."""
     params = ControlParams()
-    seq_p = params.sequencer.model_copy(update={"predict_gain": gain, "predict_slope": slope})
+    seq_p = params.sequencer.model_copy(update={"predict_gain": gain})
     seq = FitSequencer(params.model_copy(update={"sequencer": seq_p}))
     jc = seq.joints[0]
     jc.phase = JointPhase.REGULATE
     jc.angle_contact = 10.0
-    jc.force_c = 3.0
+    jc.force_contact = 0.2
+    jc.force_c = 3.2
     jc.cmd_deg = 10.3
+    jc.speed_f = speed_deg_s
+    jc.angle_prev = angle - speed_deg_s * 0.005
     return seq, jc
 
 
 def test_lag_predictor_adds_what_the_piston_still_owes():
     seq, jc = _regulating()
-    # deflection 0.2° at 3 N: secant 15 N/deg, k̂ = 2 × 15; lag 0.1° → +0.5 × 30 × 0.1 = 1.5 N
+    # secant since contact (3.2 − 0.2) N / 0.2° = 15 N/deg; lag 0.1° (the moving piston closes
+    # up to 2°/s × 0.1 s = 0.2° of it): +15 × 0.1 = 1.5 N
     assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 1.5)
-    seq, jc = _regulating(gain=1.0, slope=1.0)
-    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 1.5)
+    seq, jc = _regulating(gain=0.5)
+    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 0.75)
+
+
+def test_lag_predictor_counts_only_the_lag_the_piston_is_closing():
+    # at 0.5°/s the piston closes 0.05° within the 0.1 s horizon, not the whole 0.1° lag
+    seq, jc = _regulating(speed_deg_s=0.5)
+    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 15 * 0.05)
+    # a piston at rest short of its command (stiction, the valve's deadband) predicts nothing,
+    # so the predictor cannot shift the force the joint settles at
+    seq, jc = _regulating(speed_deg_s=0.0)
+    for _ in range(50):
+        assert seq._predicted_force(jc, 5.9, 10.2) == 5.9
+
+
+def test_lag_predictor_starts_from_the_force_at_contact():
+    # just past the minimum deflection the secant is taken from the contact force, not from 0:
+    # (0.25 − 0.2) N / 0.011° ≈ 4.5 N/deg, not 0.25 / 0.011 ≈ 23 N/deg
+    seq, jc = _regulating(angle=10.011)
+    jc.force_c = 0.25
+    added = seq._predicted_force(jc, 0.25, 10.011) - 0.25
+    assert added == pytest.approx(0.05 / 0.011 * 0.2, rel=1e-6)  # lag: 2°/s × 0.1 s
 
 
 @pytest.mark.parametrize(
     ("gain", "angle", "cmd"),
     [
         (0.0, 10.2, 10.3),  # off
-        (0.5, 10.2, 10.2),  # no lag
-        (0.5, 10.2, 10.1),  # piston ahead of its command (retreating): never subtracts
-        (0.5, 10.005, 10.3),  # too little deflection yet to estimate k̂
-        (0.5, math.nan, 10.3),  # no angle
+        (1.0, 10.2, 10.2),  # no lag
+        (1.0, 10.2, 10.1),  # piston ahead of its command (retreating): never subtracts
+        (1.0, 10.005, 10.3),  # too little deflection yet to estimate k̂
+        (1.0, math.nan, 10.3),  # no angle
     ],
 )
 def test_lag_predictor_passes_the_force_through_otherwise(gain, angle, cmd):
-    seq, jc = _regulating(gain=gain)
+    seq, jc = _regulating(gain=gain, angle=angle if angle == angle else 10.2)
     jc.cmd_deg = cmd
     assert seq._predicted_force(jc, 2.9, angle) == 2.9
+    assert jc.speed_f == jc.speed_f  # a NaN angle does not poison the speed filter
 
 
 def test_lag_predictor_takes_the_overshoot_out_on_stiff_tissue():
     """person3's joint 1 against tissue ×1.5 rings to ~12 % without the predictor."""
     peaks = {}
-    for gain in (0.0, 0.5):
+    for gain in (0.0, 1.0):
         p = get_patient("person3")
         plant = ShieldPlant(p, PlantConfig(start_raised=True, tissue_scale=1.5))
         params = ControlParams()
@@ -208,4 +235,4 @@ def test_lag_predictor_takes_the_overshoot_out_on_stiff_tissue():
         assert seq.joints[0].phase is JointPhase.LOCKED
         peaks[gain] = peak
     assert peaks[0.0] > 6.0 * 1.08  # the lagging loop overshoots this stiff body
-    assert peaks[0.5] < 6.0 * 1.02  # the predictor stops the press before the force arrives
+    assert peaks[1.0] < 6.0 * 1.02  # the predictor stops the press before the force arrives
