@@ -42,7 +42,7 @@ VENT_VALVE_V = 0.0  #: valve fully open toward retraction
 ALL_JOINTS_MASK = (1 << N_JOINTS) - 1
 VENTED_DEG = 0.3  #: every joint below this angle: venting is complete
 VENT_FIRST_S = 0.15  #: the tripped joint vents alone for this long (or until it is released)
-_SPEED_ALPHA = DT_S / (0.02 + DT_S)  #: the lag predictor's 20 ms low-pass of the joint speed
+_SPEED_ALPHA = DT_S / (0.02 + DT_S)  #: the lag predictor's 20 ms low-pass of the piston speed
 
 
 class Phase(StrEnum):
@@ -114,9 +114,11 @@ class JointCtl:
         self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
         self.trim_failures = 0  #: re-trims in a row that timed out
         self.angle_contact = 0.0  #: measured angle at contact (deg)
+        self.stroke_mm = 0.0  #: last measured cylinder stroke (mm)
+        self.stroke_contact = 0.0  #: stroke at contact (mm)
         self.force_contact = 0.0  #: force_c at contact (N)
-        self.angle_prev = 0.0  #: last sample's angle while regulating (deg)
-        self.speed_f = 0.0  #: low-passed joint speed while regulating (deg/s)
+        self.stroke_prev = 0.0  #: last sample's stroke while regulating (mm)
+        self.speed_f = 0.0  #: low-passed piston speed while regulating (mm/s)
 
 
 class FitSequencer:
@@ -260,7 +262,7 @@ class FitSequencer:
             # invalid feedback: hold still; the safety supervisor decides what happens next
             return Actuation(VALVE_CENTRE_V, 1 << (jc.joint - 1))
         angle = frame.angle_deg[jc.joint - 1]
-        stroke = frame.position_mm[jc.joint - 1]
+        stroke = jc.stroke_mm = frame.position_mm[jc.joint - 1]
         self._advance(jc, f, angle, t_s)
         if self.active is None or self.joints[self.active - 1] is not jc:
             return IDLE_ACTUATION
@@ -381,7 +383,7 @@ class FitSequencer:
                         jc.joint,
                     )
         elif ph in (JointPhase.REGULATE, JointPhase.TRIM):
-            fb = self._predicted_force(jc, f, angle) if ph is JointPhase.REGULATE else f
+            fb = self._predicted_force(jc, f) if ph is JointPhase.REGULATE else f
             e = jc.law.update(fb, self.target_n, DT_S)
             jc.cmd_deg = min(max(jc.ref_deg - math.degrees(e), 0.0), rng)
             band = (
@@ -445,28 +447,32 @@ class FitSequencer:
                 self._emit(t_s, "joint_retracted", jc.joint, f"joint {jc.joint} retracted")
                 self._next_retract(t_s, jc.joint)
 
-    def _predicted_force(self, jc: JointCtl, f: float, angle: float) -> float:
+    def _predicted_force(self, jc: JointCtl, f: float) -> float:
         """The force the law regulates after contact (N): f plus what the lag still holds.
 
-        In contact the piston trails its command by θ_c − θ (deg); as it catches up the body
-        gives about k̂ more per degree, k̂ (N/deg) the secant stiffness since contact,
-        (force_c − force at contact) / (θ − θ_contact). Only the part of the lag the piston is
-        closing counts: at most its speed (deg/s, 20 ms low-pass) × ``predict_horizon_s``, so a
-        piston at rest short of its command (stiction, the valve's deadband) predicts nothing
-        and cannot bias the force the joint settles at. The law sees ``predict_gain`` × that
-        in advance and stops pressing before the force arrives rather than after (the overshoot
-        of the lagging pneumatic loop against stiff tissue). It only ever adds; with no lag, a
-        piston at rest or retreating, too little deflection yet to estimate k̂ (0.01°) or a
-        non-finite angle, the law sees f itself.
+        In contact the piston trails its command by s_c − s (mm of stroke); as it catches up
+        the body gives about k̂ more per millimetre, k̂ (N/mm) the secant stiffness since
+        contact, (force_c − force at contact) / (s − s_contact). Only the part of the lag the
+        piston is closing counts: at most its speed (mm/s, 20 ms low-pass) ×
+        ``predict_horizon_s``, so a piston at rest short of its command (stiction, the valve's
+        deadband) predicts nothing and cannot bias the force the joint settles at. The law sees
+        ``predict_gain`` × that in advance and stops pressing before the force arrives rather
+        than after (the overshoot of the lagging pneumatic loop against stiff tissue). Strokes,
+        not angles: the board reports them in 0.001 mm, angles only in 0.01°, too coarse for a
+        lag of a few hundredths of a degree. It only ever adds; with no lag, a piston at rest
+        or retreating, too little deflection yet to estimate k̂ (0.02 mm) or a non-finite
+        stroke, the law sees f itself.
         """
         sp = self._sp
-        speed = (angle - jc.angle_prev) / DT_S
-        jc.angle_prev = angle
-        if speed == speed:  # not NaN: a bad angle sample must not poison the filter
+        stroke = jc.stroke_mm
+        speed = (stroke - jc.stroke_prev) / DT_S
+        jc.stroke_prev = stroke
+        if speed == speed:  # not NaN: a bad sample must not poison the filter
             jc.speed_f += _SPEED_ALPHA * (speed - jc.speed_f)
-        deflection = angle - jc.angle_contact
-        lag = min(jc.cmd_deg - angle, jc.speed_f * sp.predict_horizon_s)
-        if not (sp.predict_gain > 0.0 and deflection > 0.01 and lag > 0.0):
+        deflection = stroke - jc.stroke_contact
+        lag = min(angle_to_stroke_mm(jc.joint, jc.cmd_deg) - stroke,
+                  jc.speed_f * sp.predict_horizon_s)
+        if not (sp.predict_gain > 0.0 and deflection > 0.02 and lag > 0.0):
             return f
         k_hat = max(jc.force_c - jc.force_contact, 0.0) / deflection
         return f + sp.predict_gain * k_hat * lag
@@ -476,7 +482,8 @@ class FitSequencer:
         jc.phase = JointPhase.REGULATE
         jc.t_contact = t_s
         jc.t_phase = t_s
-        jc.angle_contact = jc.angle_prev = angle
+        jc.angle_contact = angle
+        jc.stroke_contact = jc.stroke_prev = jc.stroke_mm
         jc.force_contact = jc.force_c
         jc.speed_f = 0.0
         sp = self._sp

@@ -8,8 +8,11 @@ import pytest
 from backend.control.params import ControlParams, Strategy
 from backend.control.sequencer import FitSequencer, JointPhase, Phase
 from backend.experiments.run import expected_contact_deg
+from device.codec import encode_sensor
 from device.frames import CommandFrame
-from device.geometry import JOINT_RANGE_DEG
+from device.geometry import JOINT_RANGE_DEG, stroke_to_angle_deg
+from device.messages import SensorMsg
+from device.protocol import Decoder
 from device.sim.patients import get_patient
 from device.sim.plant import PlantConfig, ShieldPlant
 
@@ -150,71 +153,82 @@ def test_a_sensor_stuck_at_zero_on_the_single_p4_is_caught_by_the_joint_lagging(
     assert "joint 4 is held back" in (seq.abort_reason or "")
 
 
-def _regulating(gain=1.0, angle=10.2, speed_deg_s=2.0):
-    """Joint 1 regulating: touched at 10.0° with 0.2 N, now at ``angle`` with 3.2 N (force_c),
-    commanded to 10.3°, its piston moving at ``speed_deg_s`` (steady, so the filter holds it)."""
+def _regulating(gain=1.0, stroke=20.2, speed_mm_s=2.0, cmd_stroke=20.3):
+    """Joint 1 regulating: touched at a stroke of 20.0 mm with 0.2 N, now at ``stroke`` with
+    3.2 N (force_c), commanded to ``cmd_stroke``, its piston moving at ``speed_mm_s`` (steady,
+    so the filter holds it)."""
     params = ControlParams()
     seq_p = params.sequencer.model_copy(update={"predict_gain": gain})
     seq = FitSequencer(params.model_copy(update={"sequencer": seq_p}))
     jc = seq.joints[0]
     jc.phase = JointPhase.REGULATE
-    jc.angle_contact = 10.0
+    jc.stroke_contact = 20.0
     jc.force_contact = 0.2
     jc.force_c = 3.2
-    jc.cmd_deg = 10.3
-    jc.speed_f = speed_deg_s
-    jc.angle_prev = angle - speed_deg_s * 0.005
+    jc.cmd_deg = stroke_to_angle_deg(1, cmd_stroke)
+    jc.stroke_mm = stroke
+    jc.speed_f = speed_mm_s
+    jc.stroke_prev = stroke - speed_mm_s * 0.005
     return seq, jc
 
 
 def test_lag_predictor_adds_what_the_piston_still_owes():
     seq, jc = _regulating()
-    # secant since contact (3.2 − 0.2) N / 0.2° = 15 N/deg; lag 0.1° (the moving piston closes
-    # up to 2°/s × 0.1 s = 0.2° of it): +15 × 0.1 = 1.5 N
-    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 1.5)
+    # secant since contact (3.2 − 0.2) N / 0.2 mm = 15 N/mm; lag 0.1 mm (the moving piston
+    # closes up to 2 mm/s × 0.1 s = 0.2 mm of it): +15 × 0.1 = 1.5 N
+    assert seq._predicted_force(jc, 2.9) == pytest.approx(2.9 + 1.5)
     seq, jc = _regulating(gain=0.5)
-    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 0.75)
+    assert seq._predicted_force(jc, 2.9) == pytest.approx(2.9 + 0.75)
 
 
 def test_lag_predictor_counts_only_the_lag_the_piston_is_closing():
-    # at 0.5°/s the piston closes 0.05° within the 0.1 s horizon, not the whole 0.1° lag
-    seq, jc = _regulating(speed_deg_s=0.5)
-    assert seq._predicted_force(jc, 2.9, 10.2) == pytest.approx(2.9 + 15 * 0.05)
+    # at 0.5 mm/s the piston closes 0.05 mm within the 0.1 s horizon, not the whole 0.1 mm lag
+    seq, jc = _regulating(speed_mm_s=0.5)
+    assert seq._predicted_force(jc, 2.9) == pytest.approx(2.9 + 15 * 0.05)
     # a piston at rest short of its command (stiction, the valve's deadband) predicts nothing,
     # so the predictor cannot shift the force the joint settles at
-    seq, jc = _regulating(speed_deg_s=0.0)
+    seq, jc = _regulating(speed_mm_s=0.0)
     for _ in range(50):
-        assert seq._predicted_force(jc, 5.9, 10.2) == 5.9
+        assert seq._predicted_force(jc, 5.9) == 5.9
 
 
 def test_lag_predictor_starts_from_the_force_at_contact():
     # just past the minimum deflection the secant is taken from the contact force, not from 0:
-    # (0.25 − 0.2) N / 0.011° ≈ 4.5 N/deg, not 0.25 / 0.011 ≈ 23 N/deg
-    seq, jc = _regulating(angle=10.011)
+    # (0.25 − 0.2) N / 0.021 mm ≈ 2.4 N/mm, not 0.25 / 0.021 ≈ 12 N/mm
+    seq, jc = _regulating(stroke=20.021)
     jc.force_c = 0.25
-    added = seq._predicted_force(jc, 0.25, 10.011) - 0.25
-    assert added == pytest.approx(0.05 / 0.011 * 0.2, rel=1e-6)  # lag: 2°/s × 0.1 s
+    added = seq._predicted_force(jc, 0.25) - 0.25
+    assert added == pytest.approx(0.05 / 0.021 * 0.2, rel=1e-6)  # lag: 2 mm/s × 0.1 s
 
 
 @pytest.mark.parametrize(
-    ("gain", "angle", "cmd"),
+    ("gain", "stroke", "cmd_stroke"),
     [
-        (0.0, 10.2, 10.3),  # off
-        (1.0, 10.2, 10.2),  # no lag
-        (1.0, 10.2, 10.1),  # piston ahead of its command (retreating): never subtracts
-        (1.0, 10.005, 10.3),  # too little deflection yet to estimate k̂
-        (1.0, math.nan, 10.3),  # no angle
+        (0.0, 20.2, 20.3),  # off
+        (1.0, 20.2, 20.2),  # no lag
+        (1.0, 20.2, 20.1),  # piston ahead of its command (retreating): never subtracts
+        (1.0, 20.015, 20.3),  # too little deflection yet to estimate k̂
+        (1.0, math.nan, 20.3),  # no stroke
     ],
 )
-def test_lag_predictor_passes_the_force_through_otherwise(gain, angle, cmd):
-    seq, jc = _regulating(gain=gain, angle=angle if angle == angle else 10.2)
-    jc.cmd_deg = cmd
-    assert seq._predicted_force(jc, 2.9, angle) == 2.9
-    assert jc.speed_f == jc.speed_f  # a NaN angle does not poison the speed filter
+def test_lag_predictor_passes_the_force_through_otherwise(gain, stroke, cmd_stroke):
+    seq, jc = _regulating(gain=gain, stroke=stroke, cmd_stroke=cmd_stroke)
+    jc.stroke_prev = 20.19  # a finite last sample, whatever this one is
+    assert seq._predicted_force(jc, 2.9) == 2.9
+    assert jc.speed_f == jc.speed_f  # a NaN stroke does not poison the speed filter
 
 
-def test_lag_predictor_takes_the_overshoot_out_on_stiff_tissue():
-    """person3's joint 1 against tissue ×1.5 rings to ~12 % without the predictor."""
+def _over_the_wire(frame):
+    """The frame as the service receives it from the board: 0.01° angles, 0.001 mm strokes."""
+    (msg,) = Decoder().feed(encode_sensor(frame, 0))
+    assert isinstance(msg, SensorMsg)
+    return msg.frame
+
+
+@pytest.mark.parametrize("wire", [False, True], ids=["exact", "over-the-wire"])
+def test_lag_predictor_takes_the_overshoot_out_on_stiff_tissue(wire):
+    """person3's joint 1 against tissue ×1.5 rings to ~10 % without the predictor; with it the
+    same, whether the frames are the simulator's floats or the board's fixed-point fields."""
     peaks = {}
     for gain in (0.0, 1.0):
         p = get_patient("person3")
@@ -225,13 +239,13 @@ def test_lag_predictor_takes_the_overshoot_out_on_stiff_tissue():
         seq = FitSequencer(params, expected_contact_deg(p.bmi))
         seq.start_fit(0.0)
         peak = 0.0
-
-        def track(s, plant=plant):
-            nonlocal peak
+        frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
+        for n in range(int(6.0 / 0.005)):
+            a = seq.update(_over_the_wire(frame) if wire else frame, plant.t_s)
+            frame = plant.step(CommandFrame(a.valve_v, a.solenoid_mask, 0, False, n + 1))
             peak = max(peak, plant.joint_true_force_n(1))
-            return s.joints[0].phase is JointPhase.LOCKED
-
-        _drive(plant, seq, 6.0, until=track)
+            if seq.joints[0].phase is JointPhase.LOCKED:
+                break
         assert seq.joints[0].phase is JointPhase.LOCKED
         peaks[gain] = peak
     assert peaks[0.0] > 6.0 * 1.08  # the lagging loop overshoots this stiff body
