@@ -91,6 +91,7 @@ def test_paper_ordering_holds_for_the_bare_laws_too() -> None:
         (2.0, 1.0, 0.1, 5.0),
         (1.0, 3.0, 0.1, 5.0),
         (1.0, 1.0, 0.3, 5.0),
+        (1.0, 1.0, 0.5, 5.0),  # each fit ends in the early trip; its locked joints are measured
         (3.0, 1.0, 0.1, 30.0),
     ],
 )
