@@ -103,11 +103,11 @@ class SequencerParams(BaseModel):
     #: the fast approach stops this far short of the expected contact angle (deg)
     search_margin_deg: float = Field(1.2, ge=0, le=20)
     seed_phi_k: bool = True
-    #: lag predictor (docs/CONTROL.md "Lag predictor"): while regulating after contact the law
-    #: sees f + predict_gain·k̂·lag, the force the joint will add once the piston catches up
-    #: with its command (k̂ the secant stiffness since contact, N/deg; lag the part of
-    #: θ_c − θ the moving piston can still close within predict_horizon_s); 0 turns it off
-    #: (the laws as in the paper)
+    #: lag predictor (docs/CONTROL.md "The lag predictor"): while regulating after contact the
+    #: law sees f + predict_gain·k̂·lag, the force the joint will add once the piston catches up
+    #: with its command (k̂ the secant stiffness since contact, N per mm of stroke; lag the part
+    #: of the commanded minus the measured stroke that the moving piston closes within
+    #: predict_horizon_s); 0 turns it off (the laws as in the paper)
     predict_gain: float = Field(1.0, ge=0, le=5)
     predict_horizon_s: float = Field(0.1, gt=0, le=1)
     #: a searching joint lagging its command by more than this (deg) for ``blocked_s`` while

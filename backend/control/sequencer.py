@@ -113,7 +113,6 @@ class JointCtl:
         self.limited = False  #: the soft force limit has acted on this joint
         self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
         self.trim_failures = 0  #: re-trims in a row that timed out
-        self.angle_contact = 0.0  #: measured angle at contact (deg)
         self.stroke_mm = 0.0  #: last measured cylinder stroke (mm)
         self.stroke_contact = 0.0  #: stroke at contact (mm)
         self.force_contact = 0.0  #: force_c at contact (N)
@@ -482,7 +481,6 @@ class FitSequencer:
         jc.phase = JointPhase.REGULATE
         jc.t_contact = t_s
         jc.t_phase = t_s
-        jc.angle_contact = angle
         jc.stroke_contact = jc.stroke_prev = jc.stroke_mm
         jc.force_contact = jc.force_c
         jc.speed_f = 0.0
