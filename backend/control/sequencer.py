@@ -114,6 +114,7 @@ class JointCtl:
         self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
         self.trim_failures = 0  #: re-trims in a row that timed out
         self.stroke_mm = 0.0  #: last measured cylinder stroke (mm)
+        self.stroke_cmd = 0.0  #: the stroke last commanded to the inner loop (mm)
         self.stroke_contact = 0.0  #: stroke at contact (mm)
         self.force_contact = 0.0  #: force_c at contact (N)
         self.stroke_prev = 0.0  #: last sample's stroke while regulating (mm)
@@ -266,7 +267,7 @@ class FitSequencer:
         if self.active is None or self.joints[self.active - 1] is not jc:
             return IDLE_ACTUATION
         self._limit_force(jc, frame, angle)
-        s_ref = angle_to_stroke_mm(jc.joint, jc.cmd_deg)
+        s_ref = jc.stroke_cmd = angle_to_stroke_mm(jc.joint, jc.cmd_deg)
         valve = VALVE_CENTRE_V + jc.pid.update(s_ref - stroke, DT_S)
         return Actuation(valve, 1 << (jc.joint - 1))
 
@@ -469,8 +470,8 @@ class FitSequencer:
         if speed == speed:  # not NaN: a bad sample must not poison the filter
             jc.speed_f += _SPEED_ALPHA * (speed - jc.speed_f)
         deflection = stroke - jc.stroke_contact
-        lag = min(angle_to_stroke_mm(jc.joint, jc.cmd_deg) - stroke,
-                  jc.speed_f * sp.predict_horizon_s)
+        # the command the piston is following: the stroke sent last sample
+        lag = min(jc.stroke_cmd - stroke, jc.speed_f * sp.predict_horizon_s)
         if not (sp.predict_gain > 0.0 and deflection > 0.02 and lag > 0.0):
             return f
         k_hat = max(jc.force_c - jc.force_contact, 0.0) / deflection

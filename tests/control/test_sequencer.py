@@ -10,7 +10,7 @@ from backend.control.sequencer import FitSequencer, JointPhase, Phase
 from backend.experiments.run import expected_contact_deg
 from device.codec import encode_sensor
 from device.frames import CommandFrame
-from device.geometry import JOINT_RANGE_DEG, stroke_to_angle_deg
+from device.geometry import JOINT_RANGE_DEG
 from device.messages import SensorMsg
 from device.protocol import Decoder
 from device.sim.patients import get_patient
@@ -165,7 +165,7 @@ def _regulating(gain=1.0, stroke=20.2, speed_mm_s=2.0, cmd_stroke=20.3):
     jc.stroke_contact = 20.0
     jc.force_contact = 0.2
     jc.force_c = 3.2
-    jc.cmd_deg = stroke_to_angle_deg(1, cmd_stroke)
+    jc.stroke_cmd = cmd_stroke  # what the inner loop was sent last sample
     jc.stroke_mm = stroke
     jc.speed_f = speed_mm_s
     jc.stroke_prev = stroke - speed_mm_s * 0.005
