@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 from backend.control.fuzzy_fast import FastFuzzy, mamdani_exact  # noqa: E402
 from backend.control.fuzzy_reference import build_simulation, reference_eval  # noqa: E402
 from backend.control.params import ControlParams  # noqa: E402
+from bench.machine import describe as describe_machine  # noqa: E402
 
 TARGET_SPEEDUP = 1000.0
 TARGET_ERR_FRAC = 0.01
@@ -99,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     r = run(a.sk_calls, a.fast_calls, a.seed, a.grid)
     ok = r["speedup_vs_skfuzzy"] >= TARGET_SPEEDUP and r["max_err_frac"] <= TARGET_ERR_FRAC
     r["targets_met"] = ok
+    r["machine"] = describe_machine()
     print(f"FastFuzzy (grid {r['grid']}): built in {r['build_fast_s']:.2f} s")
     print(f"  median {r['fast_median_us']:.2f} µs/call over {r['fast_calls']} calls")
     print(f"scikit-fuzzy (cache=False): built in {r['build_skfuzzy_s']:.2f} s")

@@ -28,7 +28,6 @@ import datetime
 import json
 import math
 import os
-import platform
 import socket
 import statistics
 import subprocess
@@ -42,6 +41,11 @@ import httpx
 import websockets
 
 _REPO = Path(__file__).resolve().parents[1]
+if str(_REPO) not in sys.path:  # run as a script: make `bench` importable
+    sys.path.insert(0, str(_REPO))
+
+from bench.machine import describe as describe_machine  # noqa: E402
+
 _BIN = Path(sys.executable).parent
 TARGET_P99_MS = 1.0
 TARGET_ESTOP_P99_MS = 10.0
@@ -234,7 +238,7 @@ def main() -> int:
     figures = {
         "bench": "loop",
         "date": datetime.date.today().isoformat(),
-        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
+        "machine": describe_machine(),
         "seconds": args.seconds, "clients": args.clients, "rps": args.rps,
         "idle_late_p50_ms": round(idle["late_p50_ms"], 4),
         "idle_late_p99_ms": round(idle["late_p99_ms"], 4),

@@ -44,6 +44,7 @@ from backend.service.ring import Ring  # noqa: E402
 from backend.service.runtime import AUDITED  # noqa: E402
 from backend.storage import sessions as repo  # noqa: E402
 from backend.storage.db import Database  # noqa: E402
+from bench.machine import describe as describe_machine  # noqa: E402
 
 RATE_HZ = 200
 DT = 1.0 / RATE_HZ
@@ -191,7 +192,7 @@ def main() -> int:
               f"{args.reports} ({out['report_kb']} kB; target ≤ 1 s); CSV of 2 000 points "
               f"{out['csv_2000_points_s']} s; full CSV {out['csv_full_s']} s "
               f"({out['csv_full_mb']} MB)")
-    out.update(python=platform.python_version(), cpus=os.cpu_count(),
+    out.update(python=platform.python_version(), cpus=os.cpu_count(), machine=describe_machine(),
                date=dt.date.today().isoformat())
     print(json.dumps(out))
     return 0 if out["samples_stored"] == out["samples_fed"] else 1

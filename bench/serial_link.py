@@ -29,8 +29,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
-import platform
 import statistics
 import sys
 import threading
@@ -42,6 +40,7 @@ _REPO_ROOT = Path(__file__).resolve().parents[1]
 if str(_REPO_ROOT) not in sys.path:  # run as a script: make `device` importable
     sys.path.insert(0, str(_REPO_ROOT))
 
+from bench.machine import describe as describe_machine  # noqa: E402
 from device.board import LinkStats  # noqa: E402
 from device.emulator import Emulator, EmulatorConfig  # noqa: E402
 from device.frames import VALVE_CENTRE_V, CommandFrame, SensorFrame  # noqa: E402
@@ -281,32 +280,13 @@ def codec_throughput(batches: int = 7, batch_frames: int = 5000) -> dict[str, An
     }
 
 
-def _machine() -> str:
-    """Cores, memory, Python and OS, in the docs/PERFORMANCE.md format."""
-    parts = [f"{os.cpu_count()} cores"]
-    try:
-        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        parts.append(f"{mem / 2**30:.0f} GiB")
-    except (ValueError, OSError, AttributeError):
-        pass
-    parts.append(f"Python {platform.python_version()}")
-    os_name = platform.system()
-    try:
-        info = platform.freedesktop_os_release()
-        os_name = info.get("NAME", os_name).split()[0] + " " + info.get("VERSION_ID", "")
-    except OSError:
-        pass
-    parts.append(os_name.strip())
-    return ", ".join(parts)
-
-
 def run(seconds: float = 10.0, warmup_s: float = 0.5, batches: int = 7,
         batch_frames: int = 5000, phases: int = 1) -> dict[str, Any]:
     """Both parts; the figures as one dict."""
     out = link_round_trip(seconds, warmup_s, phases)
     out.update(codec_throughput(batches, batch_frames))
     out["date"] = datetime.date.today().isoformat()
-    out["machine"] = _machine()
+    out["machine"] = describe_machine()
     return out
 
 

@@ -17,8 +17,6 @@ import argparse
 import cProfile
 import datetime
 import json
-import os
-import platform
 import pstats
 import statistics
 import sys
@@ -32,6 +30,7 @@ if str(_REPO_ROOT) not in sys.path:  # run as a script: make `backend` importabl
 
 import backend.experiments.run as run_mod  # noqa: E402
 from backend.control.params import ControlParams  # noqa: E402
+from bench.machine import describe as describe_machine  # noqa: E402
 from device.frames import CommandFrame, SensorFrame  # noqa: E402
 from device.sim.patients import get_patient  # noqa: E402
 from device.sim.plant import DT_S, PlantConfig, ShieldPlant  # noqa: E402
@@ -188,8 +187,7 @@ def run(patient_id: str = "person1", repeats: int = 7, hold_s: float = 10.0,
         "deterministic": first.t_s.shape == r.t_s.shape
         and bool((first.true_force_n == r.true_force_n).all()),
         "date": datetime.date.today().isoformat(),
-        "machine": f"{os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"{platform.system()}",
+        "machine": describe_machine(),
     }
     if profile or x_rt < TARGET_X_REALTIME:
         out["profile_share"] = profile_split(patient_id, hold_s)

@@ -31,8 +31,6 @@ import asyncio
 import contextlib
 import datetime
 import json
-import os
-import platform
 import shutil
 import signal
 import subprocess
@@ -47,6 +45,7 @@ import websockets
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.loop import PASSWORD, _free_port, _start_service
+from bench.machine import describe as describe_machine
 
 
 def _rss_mb(pid: int) -> float:
@@ -280,7 +279,7 @@ def main() -> int:
     print(f"REST: {st['rest_ok']} ok, {st['rest_errors']} errors")
     figures = {
         "bench": "soak", "date": datetime.date.today().isoformat(),
-        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
+        "machine": describe_machine(),
         "minutes": args.minutes, "clients": args.clients, "rps": args.rps,
         "cycles": res["cycles"], "failed_cycles": res["failed_cycles"],
         "sessions": len(sessions), "sessions_not_fitted": len(incomplete),

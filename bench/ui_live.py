@@ -27,7 +27,6 @@ import contextlib
 import datetime
 import json
 import os
-import platform
 import socket
 import statistics
 import subprocess
@@ -41,6 +40,11 @@ from typing import Any
 import httpx
 
 _REPO = Path(__file__).resolve().parents[1]
+if str(_REPO) not in sys.path:  # run as a script: make `bench` importable
+    sys.path.insert(0, str(_REPO))
+
+from bench.machine import describe as describe_machine  # noqa: E402
+
 _BIN = Path(sys.executable).parent
 DIST = _REPO / "frontend" / "dist"
 CHROMIUM = "/usr/bin/chromium"
@@ -207,7 +211,7 @@ def main() -> int:
     figures = {
         "bench": "ui_live",
         "date": datetime.date.today().isoformat(),
-        "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} cpus",
+        "machine": describe_machine(),
         "minutes": args.minutes,
         **res,
         "fps_target_met": fps_ok,
