@@ -6,7 +6,9 @@ Prints two tables, then one JSON object as the last line (docs/CONTROL.md §5 qu
 * **window** — each joint's ``rmse_n`` (eq. 8 on the true force, docs/CONTROL.md §3) is
   ``sqrt(Σ parts)``, the parts being the squared error summed over a stretch of its window and
   divided by the window's samples: the first 0.1 s after the force settles in ±2 %, 0.1–0.2 s,
-  0.2 s to the lock, and the locked rest of the (at least 1 s) window.
+  0.2 s to the lock, and the locked rest of the (at least 1 s) window. Taken on the default
+  plant, and with sensors as quiet as the paper's measured RMSE implies (0.02 N rms, no bias or
+  gain error), with and without breathing.
 * **floor** — the same law held in regulation far longer than it ever is (a 3 s lock dwell) and
   measured over the last 1.5 s before its lock, long after the approach: the error left by the
   sensors and the breathing alone, under each plant condition (default; no breathing; no sensor
@@ -52,14 +54,14 @@ class Condition:
 
     name: str
     breathing: bool = True
-    noise: bool = True
+    noise_rms_n: float | None = None  #: the sensors' noise, N rms (None: SensorModel's 0.1 N)
     calibration_errors: bool = True  #: each sensor's bias and gain error
 
     def plant_config(self, seed: int) -> PlantConfig:
         """The default plant (shield raised) with the parts this condition turns off."""
         sensors = SensorModel()
-        if not self.noise:
-            sensors = dataclasses.replace(sensors, noise_rms_n=0.0)
+        if self.noise_rms_n is not None:
+            sensors = dataclasses.replace(sensors, noise_rms_n=self.noise_rms_n)
         if not self.calibration_errors:
             sensors = dataclasses.replace(sensors, bias_max_n=0.0, gain_err_max=0.0)
         return PlantConfig(seed=seed, sensors=sensors, start_raised=True,
@@ -69,9 +71,17 @@ class Condition:
 CONDITIONS = (
     Condition("default"),
     Condition("no breathing", breathing=False),
-    Condition("no noise", noise=False),
-    Condition("no noise, no breathing", breathing=False, noise=False),
-    Condition("ideal sensors, no breathing", breathing=False, noise=False,
+    Condition("no noise", noise_rms_n=0.0),
+    Condition("no noise, no breathing", breathing=False, noise_rms_n=0.0),
+    Condition("ideal sensors, no breathing", breathing=False, noise_rms_n=0.0,
+              calibration_errors=False),
+)
+#: the window table's conditions: the default plant, then sensors as quiet as the paper's
+#: measured RMSE implies (0.02 N rms, no calibration error), with and without breathing
+WINDOW_CONDITIONS = (
+    Condition("default"),
+    Condition("quiet calibrated sensors", noise_rms_n=0.02, calibration_errors=False),
+    Condition("quiet calibrated sensors, no breathing", breathing=False, noise_rms_n=0.02,
               calibration_errors=False),
 )
 
@@ -129,9 +139,9 @@ def floor_params() -> ControlParams:
     return base.model_copy(update={"sequencer": seq})
 
 
-def _window_task(job: tuple[VirtualPatient, int]) -> list[list[float] | None]:
-    patient, seed = job
-    run = run_fit(patient, _favic(), Condition("default").plant_config(seed), record=False)
+def _window_task(job: tuple[VirtualPatient, int, Condition]) -> list[list[float] | None]:
+    patient, seed, cond = job
+    run = run_fit(patient, _favic(), cond.plant_config(seed), record=False)
     return [window_parts(run, j) for j in range(1, 5)]
 
 
@@ -142,31 +152,37 @@ def _floor_task(job: tuple[VirtualPatient, int, Condition]) -> list[tuple[float,
     return steady_errors(run)
 
 
-def budget(patients: Sequence[VirtualPatient] = TABLE2_PATIENTS, seed: int = 0,
-           workers: int = 2) -> dict[str, object]:
-    """Both tables as plain data (means over the joints of ``patients``)."""
-    spec = _favic().impedance.fuzzy_spec()
-    shared_fuzzy(spec)
-    with Runner(workers, (spec,)) as runner:
-        parts_by_joint = [p for rows in runner.map(_window_task, [(p, seed) for p in patients])
-                          for p in rows if p is not None]
-        floors = {
-            c.name: [e for rows in runner.map(_floor_task, [(p, seed, c) for p in patients])
-                     for e in rows if math.isfinite(e[0])]
-            for c in CONDITIONS
-        }
-    parts = np.asarray(parts_by_joint)
-    rmse = np.sqrt(parts.sum(axis=1))
+def _window_summary(parts: np.ndarray) -> dict[str, object]:
+    """Means over the joints of one window table: rmse_n, each part (N²) and its share."""
     mean_parts = parts.mean(axis=0)
-    window = {
+    return {
         "joints": len(parts),
-        "rmse_n_mean": float(rmse.mean()),
+        "rmse_n_mean": float(np.sqrt(parts.sum(axis=1)).mean()),
         "parts_mse_n2": dict(zip(PART_NAMES, map(float, mean_parts), strict=True)),
         "parts_share": dict(zip(PART_NAMES, map(float, mean_parts / mean_parts.sum()),
                                 strict=True)),
         # mean rmse_n were the first 0.2 s of every window at zero error (a perfect approach)
         "rmse_n_mean_without_first_0_2_s": float(np.sqrt(parts[:, 2:].sum(axis=1)).mean()),
     }
+
+
+def budget(patients: Sequence[VirtualPatient] = TABLE2_PATIENTS, seed: int = 0,
+           workers: int = 2) -> dict[str, object]:
+    """Both tables as plain data (means over the joints of ``patients``)."""
+    spec = _favic().impedance.fuzzy_spec()
+    shared_fuzzy(spec)
+    with Runner(workers, (spec,)) as runner:
+        parts_by_condition = {
+            c.name: [p for rows in runner.map(_window_task, [(p, seed, c) for p in patients])
+                     for p in rows if p is not None]
+            for c in WINDOW_CONDITIONS
+        }
+        floors = {
+            c.name: [e for rows in runner.map(_floor_task, [(p, seed, c) for p in patients])
+                     for e in rows if math.isfinite(e[0])]
+            for c in CONDITIONS
+        }
+    window = {name: _window_summary(np.asarray(rows)) for name, rows in parts_by_condition.items()}
     floor = {}
     for name, rows in floors.items():
         a = np.asarray(rows)
@@ -188,14 +204,15 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= a.patients <= len(TABLE2_PATIENTS):
         ap.error(f"--patients must be 1…{len(TABLE2_PATIENTS)}")
     out = budget(TABLE2_PATIENTS[: a.patients], a.seed, a.workers)
-    w = out["window"]
-    assert isinstance(w, dict)
-    print(f"FAVIC rmse_n, mean over {w['joints']} joints: {w['rmse_n_mean']:.4f} N; "
-          "its window taken apart (mean squared error, share):")
-    for name in PART_NAMES:
-        print(f"  {name:18s} {w['parts_mse_n2'][name]:.6f} N²  {w['parts_share'][name]:6.1%}")
-    print("  with the first 0.2 s of every window at zero error: "
-          f"{w['rmse_n_mean_without_first_0_2_s']:.4f} N")
+    windows = out["window"]
+    assert isinstance(windows, dict)
+    for cond, w in windows.items():
+        print(f"FAVIC rmse_n, {cond}, mean over {w['joints']} joints: {w['rmse_n_mean']:.4f} N; "
+              "its window taken apart (mean squared error, share):")
+        for name in PART_NAMES:
+            print(f"  {name:18s} {w['parts_mse_n2'][name]:.6f} N²  {w['parts_share'][name]:6.1%}")
+        print("  with the first 0.2 s of every window at zero error: "
+              f"{w['rmse_n_mean_without_first_0_2_s']:.4f} N")
     print(f"The regulated law's floor (last {FLOOR_TAIL_S:g} s of a {FLOOR_DWELL_S:g} s dwell, "
           "true force):")
     floor = out["floor"]

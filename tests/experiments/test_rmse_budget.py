@@ -36,7 +36,7 @@ def test_the_floor_is_the_sensors_and_breathing_not_the_law() -> None:
     # one patient, the two ends of the floor table: the regulated law itself tracks the true
     # force within a few mN; the default sensors' errors and breathing leave several times that
     default, ideal = rb.CONDITIONS[0], rb.CONDITIONS[-1]
-    assert not (ideal.noise or ideal.breathing or ideal.calibration_errors)
+    assert ideal.noise_rms_n == 0.0 and not (ideal.breathing or ideal.calibration_errors)
     floors = {}
     for cond in (default, ideal):
         run = run_fit(get_patient("person1"), rb.floor_params(), cond.plant_config(0),
@@ -53,8 +53,10 @@ def test_main_prints_both_tables_and_json_last(capsys: pytest.CaptureFixture[str
     lines = capsys.readouterr().out.strip().splitlines()
     out = json.loads(lines[-1])
     assert out["patients"] == ["person1"]
-    assert out["window"]["joints"] == 4
-    assert sum(out["window"]["parts_share"].values()) == pytest.approx(1.0)
+    assert set(out["window"]) == {c.name for c in rb.WINDOW_CONDITIONS}
+    for window in out["window"].values():
+        assert window["joints"] == 4
+        assert sum(window["parts_share"].values()) == pytest.approx(1.0)
     assert set(out["floor"]) == {c.name for c in rb.CONDITIONS}
     assert any("floor" in line for line in lines[:-1])
 
