@@ -1,11 +1,14 @@
 """How often the hold re-trims, against the width of its watch band (docs/CONTROL.md §2 "Hold").
 
 Run: ``.venv/bin/python -m backend.experiments.hold_trims [--bands 0.065,0.1,0.15,0.2]
-[--hold-s 60] [--patients N] [--workers N]``. For each band (``SequencerParams.hold_band_n``,
-±N around the target) FAVIC fits the Table-2 patients and holds for ``--hold-s`` seconds; it
-prints re-trims a minute (mean and max over the patients), the share of the hold with a joint on
-the valve, the largest true-force error over the first 10 s and the whole hold, and the rms
-error over the hold; then one JSON object as the last line. Deterministic for the seed.
+[--hold-s 60] [--breathing 1] [--patients N] [--workers N]``. For each band
+(``SequencerParams.hold_band_n``, ±N around the target) FAVIC fits the Table-2 patients and
+holds for ``--hold-s`` seconds; it prints re-trims a minute (mean and max over the patients),
+the share of the hold with a joint on the valve, the largest true-force error over the first
+10 s and the whole hold, and the rms error over the hold; then one JSON object as the last
+line. Only fits that end ``fitted`` count (a fit that vents during its hold is counted out, in
+``fitted``). ``--breathing`` scales every patient's breathing (0: none). Deterministic for the
+seed.
 """
 
 from __future__ import annotations
@@ -36,13 +39,17 @@ def params(hold_band_n: float) -> ControlParams:
     return base.model_copy(update={"sequencer": seq})
 
 
-def hold_figures(job: tuple[VirtualPatient, float, float, int]) -> dict[str, object]:
-    """One patient's fit and hold with one band: its outcome and hold figures."""
-    patient, band, hold_s, seed = job
+def hold_figures(job: tuple[VirtualPatient, float, float, int, float]) -> dict[str, object]:
+    """One patient's fit and hold with one band (±N), hold length (s), seed and breathing scale:
+    its outcome and, for a fit that ended ``fitted``, ``trims_per_min`` (re-trims a minute of
+    hold), ``valve_busy`` (share 0…1 of the hold samples with a joint's solenoid open) and the
+    true-force errors ``max_err_first_n`` (first 10 s), ``max_err_n`` and ``rms_err_n`` (the
+    whole hold, all four joints), in N."""
+    patient, band, hold_s, seed, breathing = job
     p = params(band)
-    run = run_fit(patient, p, PlantConfig(seed=seed, start_raised=True), hold_s=hold_s,
-                  record=True)
-    if run.t_fitted_s is None:
+    cfg = PlantConfig(seed=seed, start_raised=True, breathing_scale=breathing)
+    run = run_fit(patient, p, cfg, hold_s=hold_s, record=True)
+    if run.t_fitted_s is None or run.outcome != "fitted":
         return {"patient": patient.id, "outcome": run.outcome}
     target = p.sequencer.target_n
     t = run.t_s
@@ -62,12 +69,14 @@ def hold_figures(job: tuple[VirtualPatient, float, float, int]) -> dict[str, obj
 
 
 def table(bands: Sequence[float], hold_s: float, patients: Sequence[VirtualPatient],
-          seed: int = 0, workers: int = 2) -> list[dict[str, object]]:
-    """One row per band, the figures over the patients whose fit completed."""
+          seed: int = 0, workers: int = 2, breathing: float = 1.0) -> list[dict[str, object]]:
+    """One row per band (±N): means and maxima of ``hold_figures`` over the patients whose fit
+    ended ``fitted`` (re-trims a minute, valve share 0…1, errors in N)."""
     rows: list[dict[str, object]] = []
     with Runner(workers) as runner:
         for band in bands:
-            runs = runner.map(hold_figures, [(p, band, hold_s, seed) for p in patients])
+            runs = runner.map(hold_figures,
+                              [(p, band, hold_s, seed, breathing) for p in patients])
             held = [r for r in runs if "trims_per_min" in r]
             a = {k: np.asarray([r[k] for r in held], dtype=float)
                  for k in ("trims_per_min", "valve_busy", "max_err_first_n", "max_err_n",
@@ -108,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bands", type=_bands, default=DEFAULT_BANDS,
                     help="hold bands to try, ±N, comma-separated (default 0.065,0.1,0.15,0.2)")
     ap.add_argument("--hold-s", type=float, default=60.0, help="hold length, s (10…600)")
+    ap.add_argument("--breathing", type=float, default=1.0,
+                    help="scale of every patient's breathing, 0…5 (default 1, 0: none)")
     ap.add_argument("--patients", type=int, default=len(TABLE2_PATIENTS),
                     help="the first N of the ten Table-2 patients (default all)")
     ap.add_argument("--seed", type=int, default=0)
@@ -115,10 +126,13 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if not 10.0 <= a.hold_s <= 600.0:
         ap.error("--hold-s must be 10…600")
+    if not 0.0 <= a.breathing <= 5.0:
+        ap.error("--breathing must be 0…5")
     if not 1 <= a.patients <= len(TABLE2_PATIENTS):
         ap.error(f"--patients must be 1…{len(TABLE2_PATIENTS)}")
-    rows = table(a.bands, a.hold_s, TABLE2_PATIENTS[: a.patients], a.seed, a.workers)
-    print(f"FAVIC, {a.patients} patients, {a.hold_s:g} s hold")
+    rows = table(a.bands, a.hold_s, TABLE2_PATIENTS[: a.patients], a.seed, a.workers,
+                 a.breathing)
+    print(f"FAVIC, {a.patients} patients, {a.hold_s:g} s hold, breathing ×{a.breathing:g}")
     print("band ±N  fitted  re-trims/min mean (max)  valve busy  max err 10 s / all  rms err")
     for r in rows:
         if not r["fitted"]:
@@ -129,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{'':13s}{r['valve_busy_mean']:6.0%}      "
               f"{r['max_err_first_10_s_n']:.3f} / {r['max_err_n']:.3f} N   "
               f"{r['rms_err_n_mean']:.3f} N")
-    print(json.dumps({"hold_s": a.hold_s, "seed": a.seed, "rows": rows}))
+    print(json.dumps({"hold_s": a.hold_s, "seed": a.seed, "breathing_scale": a.breathing,
+                      "rows": rows}))
     return 0
 
 

@@ -6,9 +6,10 @@ Prints two tables, then one JSON object as the last line (docs/CONTROL.md §5 qu
 * **window** — each joint's ``rmse_n`` (eq. 8 on the true force, docs/CONTROL.md §3) is
   ``sqrt(Σ parts)``, the parts being the squared error summed over a stretch of its window and
   divided by the window's samples: the first 0.1 s after the force settles in ±2 %, 0.1–0.2 s,
-  0.2 s to the lock, and the locked rest of the (at least 1 s) window. Taken on the default
-  plant, and with sensors as quiet as the paper's measured RMSE implies (0.02 N rms, no bias or
-  gain error), with and without breathing.
+  0.2 s to the lock, and the locked rest of the (at least 1 s) window; and what ``rmse_n``
+  would be with the first 0.2 s at zero error (a perfect approach). Taken under each plant
+  condition of the floor table, and with sensors as quiet as the paper's measured RMSE suggests
+  (0.02 N rms, no bias or gain error — an assumption), with and without breathing.
 * **floor** — the same law held in regulation far longer than it ever is (a 3 s lock dwell) and
   measured over the last 1.5 s before its lock, long after the approach: the error left by the
   sensors and the breathing alone, under each plant condition (default; no breathing; no sensor
@@ -35,6 +36,7 @@ import numpy as np
 from backend.control.params import ControlParams, Strategy
 from backend.experiments.compare import Runner
 from backend.experiments.run import FitRun, run_fit, shared_fuzzy
+from device.frames import N_JOINTS
 from device.sim.patients import TABLE2_PATIENTS, VirtualPatient
 from device.sim.plant import PlantConfig
 from device.sim.sensors import SensorModel
@@ -76,10 +78,11 @@ CONDITIONS = (
     Condition("ideal sensors, no breathing", breathing=False, noise_rms_n=0.0,
               calibration_errors=False),
 )
-#: the window table's conditions: the default plant, then sensors as quiet as the paper's
-#: measured RMSE implies (0.02 N rms, no calibration error), with and without breathing
+#: the window table's conditions: the floor's, then sensors as quiet as the paper's measured
+#: RMSE suggests (0.02 N rms, no calibration error; an assumption, the paper gives no noise
+#: figure), with and without breathing
 WINDOW_CONDITIONS = (
-    Condition("default"),
+    *CONDITIONS,
     Condition("quiet calibrated sensors", noise_rms_n=0.02, calibration_errors=False),
     Condition("quiet calibrated sensors, no breathing", breathing=False, noise_rms_n=0.02,
               calibration_errors=False),
@@ -87,18 +90,21 @@ WINDOW_CONDITIONS = (
 
 
 def window_parts(run: FitRun, joint: int) -> list[float] | None:
-    """The four parts of a joint's ``rmse_n``² (N², sum = rmse_n²), None if it never settled.
+    """The four parts of a joint's ``rmse_n``² (N², sum = rmse_n²), None if it never settled
+    (``rmse_n`` NaN).
 
     Same window and samples as ``metrics.joint_metrics``: from the settling moment to
-    max(lock, settling + 1 s), both ends included.
+    max(end of regulation, settling + 1 s), both ends included; the end of regulation is the
+    lock, or the end of the record for a joint that never locked (as ``run_fit`` takes it).
     """
     m = run.joints[joint - 1]
-    locked = run.joint_locked_s[joint - 1]
-    if locked is None or not math.isfinite(m.steady_start_s) or not math.isfinite(m.rmse_n):
+    if not math.isfinite(m.steady_start_s) or not math.isfinite(m.rmse_n):
         return None
+    locked = run.joint_locked_s[joint - 1]
+    end_of_regulation = locked if locked is not None else float(run.t_s[-1])
     t = run.t_s - m.steady_start_s
     err = run.joint_true_force(joint) - TARGET_N
-    lock = locked - m.steady_start_s
+    lock = end_of_regulation - m.steady_start_s
     end = m.steady_window_s
     inside = (t >= -_EPS) & (t <= end + _EPS)
     n = int(inside.sum())
@@ -116,7 +122,7 @@ def steady_errors(run: FitRun, tail_s: float = FLOOR_TAIL_S) -> list[tuple[float
     """Per joint, the true-force error over the last ``tail_s`` before its lock: (rms, mean,
     std) in N; NaN for a joint that did not lock."""
     out = []
-    for j in range(1, 5):
+    for j in range(1, N_JOINTS + 1):
         locked = run.joint_locked_s[j - 1]
         if locked is None:
             out.append((math.nan, math.nan, math.nan))
@@ -142,7 +148,7 @@ def floor_params() -> ControlParams:
 def _window_task(job: tuple[VirtualPatient, int, Condition]) -> list[list[float] | None]:
     patient, seed, cond = job
     run = run_fit(patient, _favic(), cond.plant_config(seed), record=False)
-    return [window_parts(run, j) for j in range(1, 5)]
+    return [window_parts(run, j) for j in range(1, N_JOINTS + 1)]
 
 
 def _floor_task(job: tuple[VirtualPatient, int, Condition]) -> list[tuple[float, float, float]]:
@@ -153,17 +159,31 @@ def _floor_task(job: tuple[VirtualPatient, int, Condition]) -> list[tuple[float,
 
 
 def _window_summary(parts: np.ndarray) -> dict[str, object]:
-    """Means over the joints of one window table: rmse_n, each part (N²) and its share."""
+    """Means over the joints of one window table: rmse_n (N), each part (N²) and its share;
+    the figures are None when no joint settled."""
+    if parts.size == 0:
+        return {"joints": 0, "rmse_n_mean": None, "parts_mse_n2": None, "parts_share": None,
+                "rmse_n_mean_without_first_0_2_s": None}
     mean_parts = parts.mean(axis=0)
+    total = float(mean_parts.sum())
     return {
         "joints": len(parts),
         "rmse_n_mean": float(np.sqrt(parts.sum(axis=1)).mean()),
         "parts_mse_n2": dict(zip(PART_NAMES, map(float, mean_parts), strict=True)),
-        "parts_share": dict(zip(PART_NAMES, map(float, mean_parts / mean_parts.sum()),
-                                strict=True)),
+        "parts_share": dict(zip(PART_NAMES, (float(x) / total if total > 0 else 0.0
+                                             for x in mean_parts), strict=True)),
         # mean rmse_n were the first 0.2 s of every window at zero error (a perfect approach)
         "rmse_n_mean_without_first_0_2_s": float(np.sqrt(parts[:, 2:].sum(axis=1)).mean()),
     }
+
+
+def _floor_summary(rows: Sequence[tuple[float, float, float]]) -> dict[str, object]:
+    """Means over the joints of one floor row (N), None when no joint locked."""
+    if not rows:
+        return {"joints": 0, "rms_n": None, "abs_mean_n": None, "std_n": None}
+    a = np.asarray(rows)
+    return {"joints": len(a), "rms_n": float(a[:, 0].mean()),
+            "abs_mean_n": float(np.abs(a[:, 1]).mean()), "std_n": float(a[:, 2].mean())}
 
 
 def budget(patients: Sequence[VirtualPatient] = TABLE2_PATIENTS, seed: int = 0,
@@ -183,14 +203,13 @@ def budget(patients: Sequence[VirtualPatient] = TABLE2_PATIENTS, seed: int = 0,
             for c in CONDITIONS
         }
     window = {name: _window_summary(np.asarray(rows)) for name, rows in parts_by_condition.items()}
-    floor = {}
-    for name, rows in floors.items():
-        a = np.asarray(rows)
-        floor[name] = {"joints": len(a), "rms_n": float(a[:, 0].mean()),
-                       "abs_mean_n": float(np.abs(a[:, 1]).mean()),
-                       "std_n": float(a[:, 2].mean())}
+    floor = {name: _floor_summary(rows) for name, rows in floors.items()}
     return {"seed": seed, "patients": [p.id for p in patients], "window": window,
             "floor": floor, "floor_dwell_s": FLOOR_DWELL_S, "floor_tail_s": FLOOR_TAIL_S}
+
+
+def _f(value: object, fmt: str) -> str:
+    return format(value, fmt) if isinstance(value, float) else "—"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -206,20 +225,21 @@ def main(argv: list[str] | None = None) -> int:
     out = budget(TABLE2_PATIENTS[: a.patients], a.seed, a.workers)
     windows = out["window"]
     assert isinstance(windows, dict)
+    print("FAVIC rmse_n (N, mean over the joints) and its window's parts (N², mean):")
+    print(f"  {'plant':40s} {'joints':>6s} {'rmse_n':>7s}  "
+          + "  ".join(f"{n:>17s}" for n in PART_NAMES) + "  first 0.2 s at zero")
     for cond, w in windows.items():
-        print(f"FAVIC rmse_n, {cond}, mean over {w['joints']} joints: {w['rmse_n_mean']:.4f} N; "
-              "its window taken apart (mean squared error, share):")
-        for name in PART_NAMES:
-            print(f"  {name:18s} {w['parts_mse_n2'][name]:.6f} N²  {w['parts_share'][name]:6.1%}")
-        print("  with the first 0.2 s of every window at zero error: "
-              f"{w['rmse_n_mean_without_first_0_2_s']:.4f} N")
+        parts = w["parts_mse_n2"] or {}
+        print(f"  {cond:40s} {w['joints']:6d} {_f(w['rmse_n_mean'], '7.4f')}  "
+              + "  ".join(f"{_f(parts.get(n), '17.6f')}" for n in PART_NAMES)
+              + f"  {_f(w['rmse_n_mean_without_first_0_2_s'], '.4f')}")
     print(f"The regulated law's floor (last {FLOOR_TAIL_S:g} s of a {FLOOR_DWELL_S:g} s dwell, "
-          "true force):")
+          "true force, N):")
     floor = out["floor"]
     assert isinstance(floor, dict)
     for name, f in floor.items():
-        print(f"  {name:28s} rms {f['rms_n']:.4f} N  |mean| {f['abs_mean_n']:.4f} N  "
-              f"std {f['std_n']:.4f} N")
+        print(f"  {name:28s} joints {f['joints']:2d}  rms {_f(f['rms_n'], '.4f')}  "
+              f"|mean| {_f(f['abs_mean_n'], '.4f')}  std {_f(f['std_n'], '.4f')}")
     print(json.dumps(out))
     return 0
 

@@ -3,33 +3,75 @@ and the floor it reports comes from the sensors, as docs/CONTROL.md §5 says."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
+import numpy as np
 import pytest
 
+from backend.control.metrics import joint_metrics
 from backend.experiments import rmse_budget as rb
-from backend.experiments.run import run_fit
+from backend.experiments.run import STEADY_WINDOW_MIN_S, FitRun, run_fit
 from device.sim.patients import get_patient
 
 
+def _default_run(patient: str) -> FitRun:
+    return run_fit(get_patient(patient), rb._favic(), rb.Condition("default").plant_config(0),
+                   record=False)
+
+
 def test_the_window_parts_add_up_to_each_joints_rmse_n() -> None:
-    run = run_fit(get_patient("person3"), rb._favic(), rb.Condition("default").plant_config(0),
-                  record=False)
+    run = _default_run("person3")
     for j in range(1, 5):
         parts = rb.window_parts(run, j)
         assert parts is not None and len(parts) == len(rb.PART_NAMES)
-        assert all(p >= 0.0 for p in parts)
         assert math.sqrt(sum(parts)) == pytest.approx(run.joints[j - 1].rmse_n, rel=1e-9)
-        # the joint locks after its first 0.2 s in the band, so every part has samples
-        assert parts[0] > 0.0 and parts[3] > 0.0
 
 
-def test_a_joint_that_never_settled_has_no_parts() -> None:
-    run = run_fit(get_patient("person1"), rb._favic(), rb.Condition("default").plant_config(0),
-                  record=False)
-    run.joint_locked_s[0] = None
+def test_the_parts_are_cut_where_they_say() -> None:
+    # rebuilt by sample index: 20 samples (0.1 s at 5 ms), 20 more, then up to the lock, then
+    # the rest of the window, which ends steady_window_s after it starts
+    run = _default_run("person1")
+    for j in range(1, 5):
+        m = run.joints[j - 1]
+        lock = run.joint_locked_s[j - 1]
+        assert lock is not None
+        i0 = int(np.argmin(np.abs(run.t_s - m.steady_start_s)))
+        i_end = int(np.argmin(np.abs(run.t_s - (m.steady_start_s + m.steady_window_s)))) + 1
+        i_lock = int(np.argmin(np.abs(run.t_s - lock)))
+        assert i0 + 40 < i_lock < i_end  # each part holds samples
+        sq = (run.joint_true_force(j) - rb.TARGET_N) ** 2
+        n = i_end - i0
+        expected = [sq[i0:i0 + 20].sum() / n, sq[i0 + 20:i0 + 40].sum() / n,
+                    sq[i0 + 40:i_lock].sum() / n, sq[i_lock:i_end].sum() / n]
+        assert rb.window_parts(run, j) == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_joint_that_never_settled_has_no_parts_and_one_never_locked_runs_to_the_end() -> None:
+    run = _default_run("person1")
+    m = run.joints[0]
+    run.joints[0] = dataclasses.replace(m, steady_start_s=math.nan, rmse_n=math.nan)
     assert rb.window_parts(run, 1) is None
+    # settled but never locked (a fit that aborted): the window runs to the end of the record,
+    # as run_fit's metrics take it
+    run = _default_run("person1")
+    j = 2
+    run.joint_locked_s[j - 1] = None
+    t, f = run.t_s, run.joint_true_force(j)
+    start = run.joint_start_s[j - 1]
+    assert start is not None
+    m = joint_metrics(t, f, rb.TARGET_N, start, float(t[-1]),
+                      min_steady_window_s=STEADY_WINDOW_MIN_S)
+    run.joints[j - 1] = m  # what run_fit records for a joint that never locked
+    parts = rb.window_parts(run, j)
+    assert parts is not None
+    assert math.sqrt(sum(parts)) == pytest.approx(m.rmse_n, rel=1e-9)
+
+
+def test_no_joints_give_empty_figures_not_a_crash() -> None:
+    assert rb._window_summary(np.asarray([]))["rmse_n_mean"] is None
+    assert rb._floor_summary([])["rms_n"] is None
 
 
 def test_the_floor_is_the_sensors_and_breathing_not_the_law() -> None:
