@@ -503,6 +503,13 @@ class ControlLoop:
             self._transition(cmd, req.source, now)
             return LoopReply(True, sm.state.value)
         # RETRACT
+        seq = self._seq
+        if seq is not None and seq.phase is Phase.VENTING and sm.state in (
+            State.FITTING, State.FITTED
+        ):  # the sequencer vented this very cycle: latch its fault now and say so
+            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped", None, "loop")
+            return LoopReply(False, sm.state.value,
+                             f"the shield is already releasing: {self._fault_text()}")
         self._transition(cmd, req.source, now)
         if self._seq is not None and sm.state is State.RETRACTING:
             self._seq.start_retract(now)
@@ -787,13 +794,16 @@ class ControlLoop:
             self._transition(Event.LIFT_UP_REACHED, "board", now)
         elif state is State.LOWERING and frame.status & _LIFT_DOWN:
             self._transition(Event.LOWERED, "board", now)
+        elif state in (State.FITTING, State.FITTED, State.RETRACTING) and seq is not None and (
+            seq.phase is Phase.VENTING and seq.t_fit_start is not None
+        ):  # a fit's sequencer made itself safe (e.g. a joint whose sensors read nothing): a
+            # fault to latch whatever a caregiver asked for since — a RETRACT taken in the
+            # cycle after the vent must not let the shield stow and fit again unacknowledged.
+            # (A reset's own sequencer vents on purpose while RETRACTING: it never fitted.)
+            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped", None, "loop")
         elif state is State.RETRACTING:
             if seq is None or seq.phase is Phase.RETRACTED:
                 self._transition(Event.RETRACTED, "loop", now)
-        elif state in (State.FITTING, State.FITTED) and seq is not None and (
-            seq.phase is Phase.VENTING
-        ):  # the sequencer made itself safe (e.g. a joint whose sensors read nothing)
-            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped", None, "loop")
         elif state is State.FITTING and seq is not None:
             if seq.phase is Phase.HOLDING:
                 self._transition(Event.FITTED, "loop", now)
