@@ -114,6 +114,18 @@ class SequencerParams(BaseModel):
     #: no sensor reads contact is pressing on something unseen: vent (a sensor fault)
     blocked_lag_deg: float = Field(0.4, gt=0, le=5)
     blocked_s: float = Field(0.05, gt=0, le=2)
+    #: in the fast approach, a joint whose command is more than ``stall_lag_deg`` ahead of it
+    #: while its angle has advanced less than ``stall_advance_deg`` over the last
+    #: ``stall_window_s``, and no sensor reads contact, is stopped by something unseen: vent.
+    #: Healthy approaches (every strategy, the ten patients, tissue ×0.3–×3, two seeds)
+    #: advance ≥ 0.1° per 45 ms whenever they lag by more than 0.1°; docs/CONTROL.md §2.
+    stall_lag_deg: float = Field(0.1, gt=0, le=5)
+    stall_advance_deg: float = Field(0.02, gt=0, le=1)
+    stall_window_s: float = Field(0.045, ge=0.01, le=1)
+    #: the fast approach takes at most ~0.8 s in healthy fits; one still approaching after
+    #: this is held back short of its search (a sensor fault, or the body nearer than
+    #: expected with its sensors blind): vent
+    approach_timeout_s: float = Field(3.0, gt=0, le=30)
     reanchor_frac: float = Field(1.0, ge=0, le=1)
     reanchor_offset_deg: float = Field(0.0, ge=-5, le=5)
     lock_band_frac: float = Field(0.02, gt=0, le=0.2)

@@ -26,6 +26,7 @@ Pure code: no clocks, no I/O — the caller passes each sensor frame and its tim
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -112,6 +113,8 @@ class JointCtl:
         self.angle = 0.0  #: last measured angle (deg)
         self.limited = False  #: the soft force limit has acted on this joint
         self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
+        #: the last angles (deg) of an approaching or searching joint, for the stall rule
+        self.angles: deque[float] = deque()
         self.trim_failures = 0  #: re-trims in a row that timed out
         self.stroke_mm = 0.0  #: last measured cylinder stroke (mm)
         self.stroke_cmd = 0.0  #: the stroke last commanded to the inner loop (mm)
@@ -132,6 +135,8 @@ class FitSequencer:
     ) -> None:
         self.params = params
         self._sp = plain_copy(params.sequencer)
+        #: angles the stall rule compares: the window and the sample that starts it
+        self._stall_samples = round(self._sp.stall_window_s / DT_S) + 1
         if fuzzy is None and params.strategy.value == "favic":
             fuzzy = FastFuzzy(params.impedance.fuzzy_spec())
         self.joints = [JointCtl(j + 1, params, fuzzy) for j in range(N_JOINTS)]
@@ -325,6 +330,7 @@ class FitSequencer:
         jc.t_phase = t_s
         jc.contact_count = 0
         jc.band_since = None
+        jc.angles = deque(maxlen=self._stall_samples)
         jc.pid.reset()
         jc.cmd_deg = jc.angle if angle is None else angle
         self.active = joint
@@ -348,6 +354,18 @@ class FitSequencer:
                 speed_mm_s = min(sp.fast_speed_mm_s, 5.0 + sp.approach_decel_per_s * remaining_mm)
                 step = speed_mm_s * math.degrees(dangle_dstroke_rad_per_mm(jc.joint, s_cmd)) * DT_S
                 jc.cmd_deg = min(jc.cmd_deg + step, pre, rng)
+                if self._held_back(jc, angle, t_s):
+                    return
+                if t_s - jc.t_phase >= sp.approach_timeout_s:
+                    self.vent(
+                        t_s,
+                        f"joint {jc.joint} did not reach the body's expected position within "
+                        f"{sp.approach_timeout_s:g} s and its pressure sensors read no force: "
+                        "something holds it back, or a sensor is faulty. The shield is "
+                        "releasing; check the patient's position and the sensors, then reset.",
+                        jc.joint,
+                    )
+                    return
                 if jc.cmd_deg >= pre - 1e-9 and angle >= pre - sp.catch_up_deg:
                     # hand over to the force loop in free space: the reference creeps on
                     # toward the body and the impedance correction builds up (no adaptation
@@ -365,13 +383,7 @@ class FitSequencer:
                 if jc.cmd_deg - angle > sp.blocked_lag_deg:
                     jc.blocked_n += 1
                     if jc.blocked_n * DT_S >= sp.blocked_s:
-                        self.vent(
-                            t_s,
-                            f"joint {jc.joint} is held back but its pressure sensors read no "
-                            "force: a sensor may be faulty. The shield is releasing; check the "
-                            "sensors, then reset.",
-                            jc.joint,
-                        )
+                        self._vent_held_back(jc, t_s)
                         return
                 else:
                     jc.blocked_n = 0
@@ -446,6 +458,34 @@ class FitSequencer:
                 self.active = None
                 self._emit(t_s, "joint_retracted", jc.joint, f"joint {jc.joint} retracted")
                 self._next_retract(t_s, jc.joint)
+
+    def _held_back(self, jc: JointCtl, angle: float, t_s: float) -> bool:
+        """The stall rule of an approaching joint (no sensor reads contact yet): its command
+        more than ``stall_lag_deg`` ahead while its angle advanced less than
+        ``stall_advance_deg`` over ``stall_window_s`` — pressing on something its sensors do
+        not see. Vents and returns True then. Not in the search: a piston starting from rest
+        there breaks away from stiction and stalls for a moment with its command 0.14° ahead
+        (the constant-damping AVIC); the search has the ``blocked_lag_deg`` rule instead."""
+        sp = self._sp
+        angles = jc.angles
+        angles.append(angle)
+        if (
+            len(angles) == angles.maxlen
+            and jc.cmd_deg - angle > sp.stall_lag_deg
+            and angle - angles[0] < sp.stall_advance_deg
+            and jc.force_c <= sp.contact_threshold_n  # a touch being confirmed slows it too
+        ):
+            self._vent_held_back(jc, t_s)
+            return True
+        return False
+
+    def _vent_held_back(self, jc: JointCtl, t_s: float) -> None:
+        self.vent(
+            t_s,
+            f"joint {jc.joint} is held back but its pressure sensors read no force: a sensor "
+            "may be faulty. The shield is releasing; check the sensors, then reset.",
+            jc.joint,
+        )
 
     def _predicted_force(self, jc: JointCtl, f: float) -> float:
         """The force the law regulates after contact (N): f plus what the lag still holds.

@@ -153,6 +153,53 @@ def test_a_sensor_stuck_at_zero_on_the_single_p4_is_caught_by_the_joint_lagging(
     assert "joint 4 is held back" in (seq.abort_reason or "")
 
 
+def _approach_blocked(sequencer_update=None):
+    """person2 with P4 stuck at its unloaded count and the body at keel 4 3° nearer than the
+    BMI predicts: joint 4 meets the body during its fast approach, its sensor blind."""
+    p = get_patient("person2")
+    expected = list(expected_contact_deg(p.bmi))
+    expected[3] += 3.0
+    plant = ShieldPlant(p, PlantConfig(start_raised=True))
+    params = ControlParams()
+    if sequencer_update:
+        params = params.model_copy(
+            update={"sequencer": params.sequencer.model_copy(update=sequencer_update)})
+    seq = FitSequencer(params, tuple(expected))
+    plant.inject_sensor_fault(6, "stuck")
+    return plant, seq
+
+
+def test_a_joint_held_back_during_its_approach_is_vented_not_pushed_forever():
+    # before the stall rule the approach had no "held back" check and no timeout: joint 4
+    # pressed ~30 N into the body for as long as the fit ran (found 2026-12-16)
+    plant, seq = _approach_blocked()
+    seq.start_fit(0.0)
+    t_vent = []
+    frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
+    for n in range(int(20.0 / 0.005)):
+        a = seq.update(frame, plant.t_s)
+        frame = plant.step(CommandFrame(a.valve_v, a.solenoid_mask, 0, False, (n + 1) & 0xFFFF))
+        if seq.phase is Phase.VENTING and not t_vent:
+            t_vent.append(plant.t_s)
+    assert seq.phase in (Phase.VENTING, Phase.RETRACTED)
+    assert "joint 4 is held back" in (seq.abort_reason or "")
+    start = seq.joints[3].t_start
+    assert start is not None and t_vent and t_vent[0] - start < 2.0
+    assert plant.true_force_n[6] < 0.5  # released
+
+
+def test_the_approach_times_out_if_nothing_else_stops_it():
+    # the stall rule switched off: the approach timeout is the backstop
+    plant, seq = _approach_blocked({"stall_lag_deg": 5.0})
+    seq.start_fit(0.0)
+    _drive(plant, seq, 20.0, until=lambda s: s.phase is Phase.VENTING)
+    assert seq.phase is Phase.VENTING
+    assert "did not reach the body's expected position within 3 s" in (seq.abort_reason or "")
+    vent = [e for e in seq.events if e.kind == "venting"]
+    start = seq.joints[3].t_start
+    assert start is not None and vent and 3.0 <= vent[0].t_s - start < 3.01
+
+
 def _regulating(gain=1.0, stroke=20.2, speed_mm_s=2.0, cmd_stroke=20.3):
     """Joint 1 regulating: touched at a stroke of 20.0 mm with 0.2 N, now at ``stroke`` with
     3.2 N (force_c), commanded to ``cmd_stroke``, its piston moving at ``speed_mm_s`` (steady,
