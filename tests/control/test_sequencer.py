@@ -174,7 +174,7 @@ def test_a_joint_held_back_during_its_approach_is_vented_not_pushed_forever():
     # pressed ~30 N into the body for as long as the fit ran (found 2026-12-16)
     plant, seq = _approach_blocked()
     seq.start_fit(0.0)
-    t_vent = []
+    t_vent: list[float] = []
     frame = plant.step(CommandFrame(5.0, 0, 0, False, 0))
     for n in range(int(20.0 / 0.005)):
         a = seq.update(frame, plant.t_s)
