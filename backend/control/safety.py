@@ -78,8 +78,14 @@ class SafetyLimits:
     target_max_n: float = 6.5
     contact_threshold_n: float = 0.15
     stale_cycles: int = 3
-    stuck_cycles: int = 100
-    stuck_motion_deg: float = 0.2  #: …while the joint bent at least this much
+    #: a pressed sensor's raw count unchanged for this many frames while its joint bends
+    #: ``stuck_motion_deg``: a healthy sensor's noise (0.1 N rms ≈ 20 counts) changes the count
+    #: nearly every frame, and 0.02° of bending against the body changes the force by several
+    #: counts even without noise. Was 100 frames and 0.2° until 2026-12-16, when a bug hunt
+    #: showed a P4 frozen at 1–5 N caught only after the true force reached 9–31 N; at 10 and
+    #: 0.02° the same case trips by ~3 N, and 840 healthy fits end as before
+    stuck_cycles: int = 10
+    stuck_motion_deg: float = 0.02  #: …while the joint bent at least this much
     overrun_streak: int = 5
     supply_min_kpa: float = 80.0
     supply_max_kpa: float = 140.0

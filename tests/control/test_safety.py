@@ -95,7 +95,7 @@ def test_sensor_joint_map_and_normal_frames_never_trip(feed: Feed) -> None:
 def test_default_limits() -> None:
     lim = SafetyLimits()
     assert (lim.ceiling_n, lim.target_min_n, lim.target_max_n) == (8.0, 3.0, 6.5)
-    assert (lim.stale_cycles, lim.stuck_cycles, lim.overrun_streak) == (3, 100, 5)
+    assert (lim.stale_cycles, lim.stuck_cycles, lim.overrun_streak) == (3, 10, 5)
     assert (lim.supply_min_kpa, lim.supply_max_kpa, lim.dt_s) == (80.0, 140.0, 0.005)
     assert SafetyLimits(ceiling_n=HARD_MAX_CEILING_N).ceiling_n == 10.0
 
@@ -244,9 +244,10 @@ def _bending(n: int, joint: int = 2) -> tuple[float, ...]:
 
 def test_stuck_raw_trips_after_stuck_cycles_while_joint_moves(feed: Feed) -> None:
     raws = [1900 + s for s in range(7)]
-    for n in range(99):
+    n_stuck = SafetyLimits().stuck_cycles
+    for n in range(n_stuck - 1):
         assert feed.step(raw=raws, forces=(5.0,) * 7, angles=_bending(n), moving=2) == []
-    trips = feed.step(raw=raws, forces=(5.0,) * 7, angles=_bending(99), moving=2)
+    trips = feed.step(raw=raws, forces=(5.0,) * 7, angles=_bending(n_stuck - 1), moving=2)
     assert [desc(t) for t in trips] == [(TripCode.SENSOR_STUCK, 2, 2, VENT)]  # one for the pair
 
 
