@@ -19,7 +19,8 @@ cycle's board frame and what it is doing, and gets back the new trips. Rules ([�
 * STALE_DATA — ``stale_cycles`` cycles in a row without a fresh frame (none, or its
   ``board_time_us`` did not advance) [stale data].
 * SENSOR_INVALID — a force NaN (never read as 0 N), a raw count outside the calibration's valid
-  range, a non-finite angle or a malformed frame [NaN or out-of-range sensor values].
+  range, a cylinder stroke or joint angle that is NaN or beyond its travel (``POSITION_TOL_MM``,
+  ``ANGLE_TOL_DEG``), or a malformed frame [NaN or out-of-range sensor values].
 * SENSOR_STUCK — a raw count identical for ``stuck_cycles`` frames while the sensor is pressed
   (above the contact threshold) and its joint bends by ``stuck_motion_deg``: a keel that moves
   against the body must change the reading; a quiet, still sensor may not.
@@ -50,7 +51,10 @@ from device.frames import (
     SensorFrame,
     Status,
 )
-from device.geometry import JOINT_RANGE_DEG  # re-exported: the loop passes it in CycleInput
+from device.geometry import (  # JOINT_RANGE_DEG re-exported: the loop passes it in CycleInput
+    JOINT_RANGE_DEG,
+    STROKE_MM,
+)
 
 HARD_MAX_CEILING_N = 10.0  #: no configuration may set the force ceiling above this
 RATE_SPAN_SAMPLES = 4  #: force rate and approach speed are taken over this many sample periods
@@ -63,6 +67,12 @@ SENSOR_JOINT: tuple[int, ...] = tuple(
 _JOINT_PAIRS: tuple[tuple[int, int], ...] = tuple((p[0], p[-1]) for p in JOINT_SENSORS)
 assert all(1 <= len(p) <= 2 for p in JOINT_SENSORS)
 _HIST = RATE_SPAN_SAMPLES + 1  # ring length: F[n] and F[n−4]
+
+
+#: a stroke reading beyond the cylinder's 0–45 mm travel by more than this is a bad reading (mm)
+POSITION_TOL_MM = 0.5
+#: an angle beyond the joint's 0…range by more than this is a bad reading (deg)
+ANGLE_TOL_DEG = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -330,7 +340,10 @@ class SafetySupervisor:
             self._trip(out, TripCode.SENSOR_INVALID, None, None, _MSG_MALFORMED)
             return out
         for j, stroke in enumerate(frame.position_mm):
-            if not math.isfinite(stroke):  # the inner loop would run on a NaN position
+            # the inner loop runs on this stroke: a NaN, or one beyond the cylinder's travel (a
+            # glitching encoder reading 0 or −50 mm while the piston is elsewhere), would have
+            # it drive the valve to an end — and only the force ceiling would stop it, late
+            if not (-POSITION_TOL_MM <= stroke <= STROKE_MM + POSITION_TOL_MM):
                 self._trip(out, TripCode.SENSOR_INVALID, j + 1, None, _MSG_BAD_ANGLE)
         self._check_board(out, frame)
         self._check_sensors(out, frame, moving)
@@ -418,7 +431,8 @@ class SafetySupervisor:
             f = math.nan if f0 != f0 or f1 != f1 else (f0 if f0 < f1 else f1)
             f_hist[j][pos] = f
             a_hist[j][pos] = angles[j]
-            if not math.isfinite(angles[j]):
+            if not (-ANGLE_TOL_DEG <= angles[j] <= inp.joint_range_deg[j] + ANGLE_TOL_DEG):
+                # NaN fails the comparison too
                 self._trip(out, TripCode.SENSOR_INVALID, j + 1, None, _MSG_BAD_ANGLE)
         self._hist_pos = back
         self._hist_len = min(self._hist_len + 1, _HIST)

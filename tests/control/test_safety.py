@@ -457,3 +457,37 @@ def test_a_nan_cylinder_position_trips_invalid() -> None:
     )  # fmt: skip
     trips = feed.sup.check(CycleInput(bad))
     assert [t.code for t in trips] == [TripCode.SENSOR_INVALID] and trips[0].joint == 2
+
+
+@pytest.mark.parametrize(("stroke_mm", "trips"), [
+    (0.0, False), (45.0, False), (-0.4, False), (45.4, False),  # the travel, and read noise
+    (-0.6, True), (45.6, True), (-50.0, True), (-1e6, True), (math.inf, True),
+])
+def test_a_cylinder_position_beyond_its_travel_trips_invalid(stroke_mm: float,
+                                                             trips: bool) -> None:
+    # a glitching encoder: the inner loop would drive the valve to an end on it (bug hunt,
+    # 2026-12-16: −50 mm reached 8.4–9.1 N before the force ceiling tripped)
+    feed = Feed()
+    frame = feed.frame()
+    bad = SensorFrame(
+        frame.raw, frame.force_n, (10.0, 10.0, stroke_mm, 10.0), frame.angle_deg,
+        frame.supply_kpa, frame.board_time_us, 0, 0, 0,
+    )  # fmt: skip
+    got = feed.sup.check(CycleInput(bad))
+    if trips:
+        assert [(t.code, t.joint) for t in got] == [(TripCode.SENSOR_INVALID, 3)]
+    else:
+        assert got == []
+
+
+@pytest.mark.parametrize(("angle_deg", "trips"), [
+    (0.0, False), (-0.9, False), (-1.1, True), (-45.0, True), (math.inf, True),
+])
+def test_an_angle_beyond_its_range_trips_invalid(feed: Feed, angle_deg: float,
+                                                 trips: bool) -> None:
+    got = feed.step(angles=(5.0, 5.0, 5.0, angle_deg))
+    assert [(t.code, t.joint) for t in got] == ([(TripCode.SENSOR_INVALID, 4)] if trips else [])
+    high = JOINT_RANGE_DEG[3] + (1.1 if trips else 0.9)
+    got = Feed(SafetyLimits(ceiling_samples=1, ceiling_margin_n=0.0)).step(
+        angles=(5.0, 5.0, 5.0, high))
+    assert [(t.code, t.joint) for t in got] == ([(TripCode.SENSOR_INVALID, 4)] if trips else [])
