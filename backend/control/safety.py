@@ -69,6 +69,15 @@ assert all(1 <= len(p) <= 2 for p in JOINT_SENSORS)
 _HIST = RATE_SPAN_SAMPLES + 1  # ring length: F[n] and F[n−4]
 
 
+#: the highest target must stay this far below the ceiling (N): the pair's tighter sensor runs
+#: ~1 N above the feedback, and the trip comes ceiling_margin_n below the ceiling
+TARGET_HEADROOM_N = 1.5
+#: upper bounds on the rules' limits, so that no setting switches a rule off: contact against
+#: stiff tissue rises at 50–150 N/s (the default limit 150); the retract runs at up to 60°/s;
+#: the supply is nominally 120 kPa
+MAX_FORCE_RATE_LIMIT_N_S = 500.0
+MAX_APPROACH_SPEED_DEG_S = 60.0
+MAX_SUPPLY_KPA = 300.0
 #: a stroke reading beyond the cylinder's 0–45 mm travel by more than this is a bad reading (mm)
 POSITION_TOL_MM = 0.5
 #: an angle beyond the joint's 0…range by more than this is a bad reading (deg)
@@ -112,6 +121,14 @@ class SafetyLimits:
             0.0 < c <= hard, f"force ceiling must be above 0 and at most {hard:g} N, got {c:g} N"
         )
         _require(0.0 < lo < hi <= c, f"target range {lo:g}–{hi:g} N must lie within 0–{c:g} N")
+        head = TARGET_HEADROOM_N
+        _require(
+            hi <= c - head + 1e-9,
+            f"the highest target ({hi:g} N) must stay {head:g} N below the force ceiling "
+            f"({c:g} N): the tighter sensor of a pair runs up to ~1 N above the feedback and the "
+            f"supervisor trips {self.ceiling_margin_n:g} N below the ceiling; raise the ceiling "
+            "with it",
+        )
         m = self.ceiling_margin_n
         _require(0.0 <= m <= 2.0, f"ceiling margin must be within 0–2 N, got {m:g} N")
         _require(self.ceiling_samples >= 1, "ceiling_samples must be at least 1")
@@ -123,6 +140,12 @@ class SafetyLimits:
         _require(0.0 <= s_lo < s_hi, f"supply range {s_lo:g}–{s_hi:g} kPa is empty")
         for name in ("force_rate_limit_n_s", "approach_speed_limit_deg_s", "dt_s"):
             _require(getattr(self, name) > 0.0, f"{name} must be positive")
+        # upper bounds, so that no setting switches a rule off (1e300 N/s would)
+        for name, top, unit in (("force_rate_limit_n_s", MAX_FORCE_RATE_LIMIT_N_S, "N/s"),
+                                ("approach_speed_limit_deg_s", MAX_APPROACH_SPEED_DEG_S, "°/s"),
+                                ("supply_max_kpa", MAX_SUPPLY_KPA, "kPa")):
+            value = getattr(self, name)
+            _require(value <= top, f"{name} must be at most {top:g} {unit}, got {value:g}")
         _require(self.range_margin_deg >= 0.0, "range_margin_deg must be ≥ 0")
 
 

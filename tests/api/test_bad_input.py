@@ -96,6 +96,10 @@ def test_bad_settings_change_nothing(api: Api) -> None:
     for body, word in (
         ({"limits": {"ceiling_n": 12.0}}, "ceiling"),
         ({"limits": {"stale_cycles": 100}}, "cannot be changed"),
+        ({"limits": {"target_max_n": 8.0}}, "below the force ceiling"),  # no headroom left
+        ({"limits": {"force_rate_limit_n_s": 1e300}}, "at most 500"),  # the rule switched off
+        ({"limits": {"approach_speed_limit_deg_s": 1e300}}, "at most 60"),
+        ({"limits": {"supply_max_kpa": 1e300}}, "at most 300"),
         ({"params": {"pid": {"kp": -1}}}, "kp"),
         ({"params": {"strategy": "magic"}}, "strategy"),
         ({"params": {"impedance": {"b0": 1e9}}}, "b0"),

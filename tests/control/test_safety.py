@@ -129,8 +129,25 @@ def test_target_inside_band_accepted_outside_refused_in_plain_words() -> None:
         validate_target_force(7.0)  # inside the comfortable band, but cannot be held under 8 N
     with pytest.raises(ValueError, match=r"between 3 and 6\.5 N, got 2\.9 N"):
         validate_target_force(2.9)
-    wide = SafetyLimits(target_max_n=8.0)  # a site may widen it, up to the ceiling
+    wide = SafetyLimits(ceiling_n=9.5, target_max_n=8.0)  # a site may widen it with the ceiling
     assert validate_target_force(8.0, wide) == 8.0
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"target_max_n": 8.0}, r"highest target \(8 N\) must stay 1\.5 N below the force ceiling"),
+    ({"target_max_n": 6.6}, "must stay 1.5 N below"),
+    ({"ceiling_n": 9.0, "target_max_n": 7.6}, "must stay 1.5 N below"),
+    ({"force_rate_limit_n_s": 1e300}, "force_rate_limit_n_s must be at most 500 N/s"),
+    ({"approach_speed_limit_deg_s": 61.0}, "approach_speed_limit_deg_s must be at most 60"),
+    ({"supply_max_kpa": 1e300}, "supply_max_kpa must be at most 300 kPa"),
+])
+def test_no_limit_can_switch_a_rule_off(kwargs: dict[str, float], message: str) -> None:
+    # found by a bug hunt (2026-12-16): these were accepted, and the settings API edits them
+    with pytest.raises(ValueError, match=message):
+        SafetyLimits(**kwargs)  # type: ignore[arg-type]
+    # the edges themselves are accepted
+    SafetyLimits(ceiling_n=9.0, target_max_n=7.5, force_rate_limit_n_s=500.0,
+                 approach_speed_limit_deg_s=60.0, supply_max_kpa=300.0)
 
 
 @pytest.mark.parametrize("force", [math.nan, math.inf, -math.inf])
@@ -149,7 +166,7 @@ def test_force_ceiling_trips_and_vents_the_joint(feed: Feed) -> None:
 def test_force_at_ceiling_does_not_trip_and_the_configured_limit_is_used(feed: Feed) -> None:
     assert feed.step(forces=(8.0,) * 7) == []
     feed = Feed(
-        SafetyLimits(ceiling_n=7.0, target_max_n=7.0, ceiling_samples=1, ceiling_margin_n=0.0)
+        SafetyLimits(ceiling_n=7.0, target_max_n=5.5, ceiling_samples=1, ceiling_margin_n=0.0)
     )
     assert feed.step(forces=(7.0,) * 7) == []
     assert codes(feed.step(forces=(7.0,) * 6 + (7.1,))) == [TripCode.FORCE_CEILING]
