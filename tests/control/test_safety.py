@@ -113,6 +113,14 @@ def test_ceiling_out_of_bounds_refused(ceiling: float) -> None:
         ({"stale_cycles": 0}, "stale_cycles"),
         ({"supply_min_kpa": 150.0}, "supply range"),
         ({"dt_s": 0.0}, "dt_s"),
+        # no setting may switch a rule off (a bug hunt, 2026-12-16, found these accepted, and
+        # the settings API edits them)
+        ({"target_max_n": 8.0}, r"highest target \(8 N\) must stay 1\.5 N below the force ceiling"),
+        ({"target_max_n": 6.6}, "must stay 1.5 N below"),
+        ({"ceiling_n": 9.0, "target_max_n": 7.6}, "must stay 1.5 N below"),
+        ({"force_rate_limit_n_s": 1e300}, "force_rate_limit_n_s must be at most 500 N/s"),
+        ({"approach_speed_limit_deg_s": 61.0}, "approach_speed_limit_deg_s must be at most 60"),
+        ({"supply_max_kpa": 1e300}, "supply_max_kpa must be at most 300 kPa"),
     ],
 )
 def test_inconsistent_limits_refused(kwargs: dict[str, float], match: str) -> None:
@@ -133,19 +141,7 @@ def test_target_inside_band_accepted_outside_refused_in_plain_words() -> None:
     assert validate_target_force(8.0, wide) == 8.0
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [
-    ({"target_max_n": 8.0}, r"highest target \(8 N\) must stay 1\.5 N below the force ceiling"),
-    ({"target_max_n": 6.6}, "must stay 1.5 N below"),
-    ({"ceiling_n": 9.0, "target_max_n": 7.6}, "must stay 1.5 N below"),
-    ({"force_rate_limit_n_s": 1e300}, "force_rate_limit_n_s must be at most 500 N/s"),
-    ({"approach_speed_limit_deg_s": 61.0}, "approach_speed_limit_deg_s must be at most 60"),
-    ({"supply_max_kpa": 1e300}, "supply_max_kpa must be at most 300 kPa"),
-])
-def test_no_limit_can_switch_a_rule_off(kwargs: dict[str, float], message: str) -> None:
-    # found by a bug hunt (2026-12-16): these were accepted, and the settings API edits them
-    with pytest.raises(ValueError, match=message):
-        SafetyLimits(**kwargs)  # type: ignore[arg-type]
-    # the edges themselves are accepted
+def test_the_edges_of_the_bounded_limits_are_accepted() -> None:
     SafetyLimits(ceiling_n=9.0, target_max_n=7.5, force_rate_limit_n_s=500.0,
                  approach_speed_limit_deg_s=60.0, supply_max_kpa=300.0)
 
