@@ -120,6 +120,9 @@ class SequencerParams(BaseModel):
     #: Healthy approaches (every strategy, the ten patients, tissue ×0.3–×3, two seeds)
     #: advance ≥ 0.1° per 45 ms whenever they lag by more than 0.1°; docs/CONTROL.md §2.
     stall_lag_deg: float = Field(0.1, gt=0, le=5)
+    #: …watched only once the joint has moved this far from where its approach started (a
+    #: piston breaking away from rest is no stall; one that never moves is the timeout's)
+    stall_arm_deg: float = Field(0.1, gt=0, le=5)
     stall_advance_deg: float = Field(0.02, gt=0, le=1)
     stall_window_s: float = Field(0.045, ge=0.01, le=1)
     #: the fast approach takes at most ~0.8 s in healthy fits; one still approaching after

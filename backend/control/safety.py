@@ -72,12 +72,14 @@ _HIST = RATE_SPAN_SAMPLES + 1  # ring length: F[n] and F[n−4]
 #: the highest target must stay this far below the ceiling (N): the pair's tighter sensor runs
 #: ~1 N above the feedback, and the trip comes ceiling_margin_n below the ceiling
 TARGET_HEADROOM_N = 1.5
-#: upper bounds on the rules' limits, so that no setting switches a rule off: contact against
-#: stiff tissue rises at 50–150 N/s (the default limit 150); the retract runs at up to 60°/s;
-#: the supply is nominally 120 kPa
+#: bounds on the rules' limits, so that no setting switches a rule off: contact against stiff
+#: tissue rises at 50–150 N/s (the default limit 150); a healthy joint bends toward the body in
+#: contact at up to ~22°/s and the cylinder cannot do more than ~41°/s; the supply is
+#: nominally 120 kPa (the low-supply trip at 80)
 MAX_FORCE_RATE_LIMIT_N_S = 500.0
-MAX_APPROACH_SPEED_DEG_S = 60.0
+MAX_APPROACH_SPEED_DEG_S = 40.0
 MAX_SUPPLY_KPA = 300.0
+MIN_SUPPLY_MIN_KPA = 50.0
 #: a stroke reading beyond the cylinder's 0–45 mm travel by more than this is a bad reading (mm)
 POSITION_TOL_MM = 0.5
 #: an angle beyond the joint's 0…range by more than this is a bad reading (deg)
@@ -98,13 +100,14 @@ class SafetyLimits:
     contact_threshold_n: float = 0.15
     stale_cycles: int = 3
     #: a pressed sensor's raw count unchanged for this many frames while its joint bends
-    #: ``stuck_motion_deg``: a healthy sensor's noise (0.1 N rms ≈ 20 counts) changes the count
-    #: nearly every frame, and 0.02° of bending against the body changes the force by several
-    #: counts even without noise. Was 100 frames and 0.2° until 2026-12-16, when a bug hunt
-    #: showed a P4 frozen at 1–5 N caught only after the true force reached 9–31 N; at 10 and
-    #: 0.02° the same case trips by ~3 N, and 840 healthy fits end as before
-    stuck_cycles: int = 10
-    stuck_motion_deg: float = 0.02  #: …while the joint bent at least this much
+    #: ``stuck_motion_deg``. Was 100 frames and 0.2° until 2026-12-16, when a bug hunt showed a
+    #: P4 frozen at 1–5 N during the regulation caught only after the true force reached
+    #: 9–31 N; at 20 frames and 0.05° the same cases trip with the true force at most 6.2 N.
+    #: Not fewer: with a real sensor's noise nearer 1 count than the simulator's ~20, a
+    #: healthy count repeats 10 frames in a row often enough to trip some fits, 20 not; and
+    #: 0.05° is five steps of the board's angle, above the stroke pot's own noise
+    stuck_cycles: int = 20
+    stuck_motion_deg: float = 0.05  #: …while the joint bent at least this much
     overrun_streak: int = 5
     supply_min_kpa: float = 80.0
     supply_max_kpa: float = 140.0
@@ -126,8 +129,9 @@ class SafetyLimits:
             hi <= c - head + 1e-9,
             f"the highest target ({hi:g} N) must stay {head:g} N below the force ceiling "
             f"({c:g} N): the tighter sensor of a pair runs up to ~1 N above the feedback and the "
-            f"supervisor trips {self.ceiling_margin_n:g} N below the ceiling; raise the ceiling "
-            "with it",
+            f"supervisor trips {self.ceiling_margin_n:g} N below the ceiling. Set target_max_n to "
+            f"at most {c - head:g} N, or the ceiling to at least {hi + head:g} N, in the same "
+            "change",
         )
         m = self.ceiling_margin_n
         _require(0.0 <= m <= 2.0, f"ceiling margin must be within 0–2 N, got {m:g} N")
@@ -138,6 +142,8 @@ class SafetyLimits:
             _require(getattr(self, name) >= 1, f"{name} must be at least 1")
         s_lo, s_hi = self.supply_min_kpa, self.supply_max_kpa
         _require(0.0 <= s_lo < s_hi, f"supply range {s_lo:g}–{s_hi:g} kPa is empty")
+        _require(s_lo >= MIN_SUPPLY_MIN_KPA,
+                 f"supply_min_kpa must be at least {MIN_SUPPLY_MIN_KPA:g} kPa, got {s_lo:g}")
         for name in ("force_rate_limit_n_s", "approach_speed_limit_deg_s", "dt_s"):
             _require(getattr(self, name) > 0.0, f"{name} must be positive")
         # upper bounds, so that no setting switches a rule off (1e300 N/s would)
@@ -188,7 +194,9 @@ class TripCode(StrEnum):
 
 
 class TripAction(StrEnum):
-    """What the loop does: always the safe state; VENT_JOINT vents ``Trip.joint`` first."""
+    """What the trip asks for: always the safe state; VENT_JOINT names ``Trip.joint`` to vent
+    first (the batch simulator's sequencer does; the service's safe state vents all four at
+    once, docs/SAFETY.md)."""
 
     VENT_JOINT = "VENT_JOINT"
     SAFE_STATE = "SAFE_STATE"
@@ -364,7 +372,7 @@ class SafetySupervisor:
             return out
         for j, stroke in enumerate(frame.position_mm):
             # the inner loop runs on this stroke: a NaN, or one beyond the cylinder's travel (a
-            # glitching encoder reading 0 or −50 mm while the piston is elsewhere), would have
+            # glitching encoder reading −50 mm while the piston is elsewhere), would have
             # it drive the valve to an end — and only the force ceiling would stop it, late
             if not (-POSITION_TOL_MM <= stroke <= STROKE_MM + POSITION_TOL_MM):
                 self._trip(out, TripCode.SENSOR_INVALID, j + 1, None, _MSG_BAD_ANGLE)
@@ -435,7 +443,9 @@ class SafetySupervisor:
                 else:
                     same_raw[s] = 1
                     stuck_angle[s] = angle
-                if same_raw[s] >= stuck and abs(angle - stuck_angle[s]) >= lim.stuck_motion_deg:
+                # (the board's angle comes in 0.01° steps: compare with a little slack)
+                bent = abs(angle - stuck_angle[s]) >= lim.stuck_motion_deg - 1e-9
+                if same_raw[s] >= stuck and bent:
                     self._trip(out, TripCode.SENSOR_STUCK, joint, s, _MSG_STUCK)
             else:
                 same_raw[s] = 0

@@ -113,8 +113,10 @@ class JointCtl:
         self.angle = 0.0  #: last measured angle (deg)
         self.limited = False  #: the soft force limit has acted on this joint
         self.blocked_n = 0  #: samples in a row the searching joint has lagged its command
-        #: the last angles (deg) of an approaching or searching joint, for the stall rule
+        #: the last angles (deg) of an approaching joint, for the stall rule, kept from the
+        #: moment it has started to move (``stall_arm_deg`` past where it started)
         self.angles: deque[float] = deque()
+        self.angle_start = 0.0  #: the angle the joint's approach started from (deg)
         self.trim_failures = 0  #: re-trims in a row that timed out
         self.stroke_mm = 0.0  #: last measured cylinder stroke (mm)
         self.stroke_cmd = 0.0  #: the stroke last commanded to the inner loop (mm)
@@ -122,6 +124,12 @@ class JointCtl:
         self.force_contact = 0.0  #: force_c at contact (N)
         self.stroke_prev = 0.0  #: last sample's stroke while regulating (mm)
         self.speed_f = 0.0  #: low-passed piston speed while regulating (mm/s)
+
+
+def angles_armed(jc: JointCtl, angle: float, arm_deg: float) -> bool:
+    """Whether the stall rule watches this approaching joint yet: once it has moved
+    ``arm_deg`` from where its approach started, and from then on (the ring fills)."""
+    return bool(jc.angles) or angle - jc.angle_start >= arm_deg
 
 
 class FitSequencer:
@@ -151,6 +159,7 @@ class FitSequencer:
         self.t_fitted: float | None = None
         self.trims = 0
         self._vent_joint: int | None = None
+        self.vent_joint: int | None = None  #: the joint a vent was for (kept), None: all/none
         self._vent_started = 0.0
         self._t_s = 0.0  #: the time of the sample being processed (s)
         self._sensor_f = [0.0] * N_SENSORS  #: low-passed force of every sensor (N)
@@ -211,6 +220,7 @@ class FitSequencer:
             self.abort_reason = reason
             self._emit(t_s, "venting", joint, reason)
             self._vent_joint = joint
+            self.vent_joint = joint
             self._vent_started = t_s
         self.phase = Phase.VENTING
         self.active = None
@@ -331,6 +341,7 @@ class FitSequencer:
         jc.contact_count = 0
         jc.band_since = None
         jc.angles = deque(maxlen=self._stall_samples)
+        jc.angle_start = jc.angle
         jc.pid.reset()
         jc.cmd_deg = jc.angle if angle is None else angle
         self.active = joint
@@ -467,6 +478,11 @@ class FitSequencer:
         there breaks away from stiction and stalls for a moment with its command 0.14° ahead
         (the constant-damping AVIC); the search has the ``blocked_lag_deg`` rule instead."""
         sp = self._sp
+        if not angles_armed(jc, angle, sp.stall_arm_deg):
+            # a piston starting from rest takes 20–55 ms to break away (longest after the
+            # shield was lowered, its chambers at retract pressure): that is no stall; a
+            # joint that never starts is the approach timeout's
+            return False
         angles = jc.angles
         angles.append(angle)
         if (

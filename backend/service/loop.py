@@ -507,9 +507,11 @@ class ControlLoop:
         if seq is not None and seq.phase is Phase.VENTING and sm.state in (
             State.FITTING, State.FITTED
         ):  # the sequencer vented this very cycle: latch its fault now and say so
-            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped", None, "loop")
-            return LoopReply(False, sm.state.value,
-                             f"the shield is already releasing: {self._fault_text()}")
+            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped",
+                        seq.vent_joint, "loop")
+            reason = f"a fault stopped the fit: {self._fault_text()}"
+            self._emit("refused", req.source, reason, {"command": req.kind})
+            return LoopReply(False, sm.state.value, reason)
         self._transition(cmd, req.source, now)
         if self._seq is not None and sm.state is State.RETRACTING:
             self._seq.start_retract(now)
@@ -800,7 +802,8 @@ class ControlLoop:
             # fault to latch whatever a caregiver asked for since — a RETRACT taken in the
             # cycle after the vent must not let the shield stow and fit again unacknowledged.
             # (A reset's own sequencer vents on purpose while RETRACTING: it never fitted.)
-            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped", None, "loop")
+            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped",
+                        seq.vent_joint, "loop")
         elif state is State.RETRACTING:
             if seq is None or seq.phase is Phase.RETRACTED:
                 self._transition(Event.RETRACTED, "loop", now)

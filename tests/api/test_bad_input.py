@@ -98,7 +98,8 @@ def test_bad_settings_change_nothing(api: Api) -> None:
         ({"limits": {"stale_cycles": 100}}, "cannot be changed"),
         ({"limits": {"target_max_n": 8.0}}, "below the force ceiling"),  # no headroom left
         ({"limits": {"force_rate_limit_n_s": 1e300}}, "at most 500"),  # the rule switched off
-        ({"limits": {"approach_speed_limit_deg_s": 1e300}}, "at most 60"),
+        ({"limits": {"approach_speed_limit_deg_s": 1e300}}, "at most 40"),
+        ({"limits": {"supply_min_kpa": 0.0}}, "at least 50"),
         ({"limits": {"supply_max_kpa": 1e300}}, "at most 300"),
         ({"params": {"pid": {"kp": -1}}}, "kp"),
         ({"params": {"strategy": "magic"}}, "strategy"),

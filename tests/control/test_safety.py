@@ -95,7 +95,7 @@ def test_sensor_joint_map_and_normal_frames_never_trip(feed: Feed) -> None:
 def test_default_limits() -> None:
     lim = SafetyLimits()
     assert (lim.ceiling_n, lim.target_min_n, lim.target_max_n) == (8.0, 3.0, 6.5)
-    assert (lim.stale_cycles, lim.stuck_cycles, lim.overrun_streak) == (3, 10, 5)
+    assert (lim.stale_cycles, lim.stuck_cycles, lim.overrun_streak) == (3, 20, 5)
     assert (lim.supply_min_kpa, lim.supply_max_kpa, lim.dt_s) == (80.0, 140.0, 0.005)
     assert SafetyLimits(ceiling_n=HARD_MAX_CEILING_N).ceiling_n == 10.0
 
@@ -119,7 +119,8 @@ def test_ceiling_out_of_bounds_refused(ceiling: float) -> None:
         ({"target_max_n": 6.6}, "must stay 1.5 N below"),
         ({"ceiling_n": 9.0, "target_max_n": 7.6}, "must stay 1.5 N below"),
         ({"force_rate_limit_n_s": 1e300}, "force_rate_limit_n_s must be at most 500 N/s"),
-        ({"approach_speed_limit_deg_s": 61.0}, "approach_speed_limit_deg_s must be at most 60"),
+        ({"approach_speed_limit_deg_s": 41.0}, "approach_speed_limit_deg_s must be at most 40"),
+        ({"supply_min_kpa": 0.0}, "supply_min_kpa must be at least 50 kPa"),
         ({"supply_max_kpa": 1e300}, "supply_max_kpa must be at most 300 kPa"),
     ],
 )
@@ -143,7 +144,7 @@ def test_target_inside_band_accepted_outside_refused_in_plain_words() -> None:
 
 def test_the_edges_of_the_bounded_limits_are_accepted() -> None:
     SafetyLimits(ceiling_n=9.0, target_max_n=7.5, force_rate_limit_n_s=500.0,
-                 approach_speed_limit_deg_s=60.0, supply_max_kpa=300.0)
+                 approach_speed_limit_deg_s=40.0, supply_min_kpa=50.0, supply_max_kpa=300.0)
 
 
 @pytest.mark.parametrize("force", [math.nan, math.inf, -math.inf])

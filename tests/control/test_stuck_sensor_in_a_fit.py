@@ -3,7 +3,7 @@ simulated fit (sequencer, supervisor and plant as the loop wires them: a trip ve
 
 Before 2026-12-16 the stuck rule waited 100 frames and 0.2° of bending: a P4 frozen at 1–5 N
 during the regulation was caught only once the true force had reached 9–31 N (a bug hunt). With
-10 frames and 0.02° it trips within ~50 ms, before the true force has grown by 2.5 N.
+20 frames and 0.05° it trips while the true force is still near the target (at most 6.2 N).
 """
 
 from __future__ import annotations
@@ -62,5 +62,4 @@ def test_a_sensor_frozen_while_its_joint_regulates_trips_before_the_force_grows(
     assert frozen_at is not None, "the joint never regulated past the level"
     assert [t.code for t in tripped][:1] == [TripCode.SENSOR_STUCK]
     assert tripped[0].joint == joint
-    assert peak < frozen_at + 2.5
-    assert peak < 6.5
+    assert peak < 6.5  # near the 6 N target, far under the 7.5 N trip

@@ -71,9 +71,12 @@ def test_a_sequencer_vent_latches_even_with_a_retract_in_the_next_cycle(
     lp._cycle_once(False)
     assert lp._sm.state.value == "fault"
     assert lp._fault is not None and lp._fault["code"] == "sequencer_vent"
+    assert lp._fault["joint"] == 4
     if retract is not None:
         assert retract.reply is not None and not retract.reply.ok
-        assert "already releasing" in retract.reply.reason
+        assert retract.reply.reason.startswith("a fault stopped the fit: joint 4 is held back")
+        refused = [e for e in lp.events.read(0)[0] if e.kind == "refused"]
+        assert refused and refused[-1].data["command"] == "retract"
     # it stays latched: the shield never stows on its own, and a new fit is refused
     for _ in range(2000):
         lp._cycle_once(False)
@@ -81,3 +84,35 @@ def test_a_sequencer_vent_latches_even_with_a_retract_in_the_next_cycle(
     refit = _request(lp, "fit", target_n=6.0)
     lp._cycle_once(False)
     assert refit.reply is not None and not refit.reply.ok
+
+
+def _until_state(lp: ControlLoop, states: tuple[str, ...], n: int) -> str:
+    _cycles(lp, n, lambda x: x._sm.state.value in states)
+    return lp._sm.state.value
+
+
+@pytest.mark.parametrize("between", ["retract", "estop_and_reset"])
+def test_a_second_fit_on_the_same_loop_fits_like_the_first(between: str) -> None:
+    # after the shield has been lowered once its cylinders hold retract pressure and a piston
+    # takes up to 55 ms to break away: the approach's stall rule must not read that as a
+    # keel held back (a first version did, on every fit after the first — found in review)
+    lp, _ = _stepped_loop()
+    for _ in range(60):
+        lp._cycle_once(False)
+    _request(lp, "hatch", open=True)
+    for k in range(2):
+        _request(lp, "raise")
+        assert _until_state(lp, ("raised",), 3000) == "raised"
+        fit = _request(lp, "fit", target_n=6.0)
+        state = _until_state(lp, ("fitted", "fault"), 10000)
+        assert fit.reply is not None and fit.reply.ok
+        assert state == "fitted", (k, lp._fault)
+        if between == "retract":
+            _request(lp, "retract")
+        else:
+            _request(lp, "estop")
+            _until_state(lp, ("estop",), 10)
+            for _ in range(200):  # the keels released
+                lp._cycle_once(False)
+            _request(lp, "reset")
+        assert _until_state(lp, ("stowed",), 10000) == "stowed", lp._fault
