@@ -126,12 +126,6 @@ class JointCtl:
         self.speed_f = 0.0  #: low-passed piston speed while regulating (mm/s)
 
 
-def angles_armed(jc: JointCtl, angle: float, arm_deg: float) -> bool:
-    """Whether the stall rule watches this approaching joint yet: once it has moved
-    ``arm_deg`` from where its approach started, and from then on (the ring fills)."""
-    return bool(jc.angles) or angle - jc.angle_start >= arm_deg
-
-
 class FitSequencer:
     """Drives one fit of the four joints; call :meth:`update` once per 5 ms sample."""
 
@@ -478,12 +472,12 @@ class FitSequencer:
         there breaks away from stiction and stalls for a moment with its command 0.14° ahead
         (the constant-damping AVIC); the search has the ``blocked_lag_deg`` rule instead."""
         sp = self._sp
-        if not angles_armed(jc, angle, sp.stall_arm_deg):
-            # a piston starting from rest takes 20–55 ms to break away (longest after the
-            # shield was lowered, its chambers at retract pressure): that is no stall; a
-            # joint that never starts is the approach timeout's
-            return False
         angles = jc.angles
+        if not angles and angle - jc.angle_start < sp.stall_arm_deg:
+            # not yet moved: a piston starting from rest takes 20–55 ms to break away (longest
+            # after the shield was lowered, its chambers at retract pressure), which is no
+            # stall; a joint that never starts is the approach timeout's
+            return False
         angles.append(angle)
         if (
             len(angles) == angles.maxlen

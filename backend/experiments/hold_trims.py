@@ -34,7 +34,8 @@ _EPS = 1e-9
 def params(hold_band_n: float) -> ControlParams:
     """FAVIC with the given hold band (every other setting the default); ValueError if the band
     is outside what ``SequencerParams`` accepts."""
-    base = ControlParams().model_copy(update={"strategy": Strategy.FAVIC})
+    base = ControlParams()  # the default strategy is FAVIC
+    assert base.strategy is Strategy.FAVIC
     seq = base.sequencer.model_validate({**base.sequencer.model_dump(), "hold_band_n": hold_band_n})
     return base.model_copy(update={"sequencer": seq})
 

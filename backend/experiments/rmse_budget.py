@@ -134,7 +134,10 @@ def steady_errors(run: FitRun, tail_s: float = FLOOR_TAIL_S) -> list[tuple[float
 
 
 def _favic() -> ControlParams:
-    return ControlParams().model_copy(update={"strategy": Strategy.FAVIC})
+    """The default settings, whose strategy is FAVIC."""
+    params = ControlParams()
+    assert params.strategy is Strategy.FAVIC
+    return params
 
 
 def floor_params() -> ControlParams:

@@ -436,6 +436,11 @@ class ControlLoop:
             self._seq.vent(now, message, joint)
         self._emit("fault", source, message, {"code": code, "joint": joint})
 
+    def _latch_sequencer_vent(self, seq: FitSequencer) -> None:
+        """Latch the vent the fit's sequencer made itself as a FAULT, naming its joint."""
+        self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped", seq.vent_joint,
+                    "loop")
+
     # -- commands -----------------------------------------------------------------------------
     def _take_requests(self, now: float) -> None:
         if self._pending_reset is not None:
@@ -507,8 +512,7 @@ class ControlLoop:
         if seq is not None and seq.phase is Phase.VENTING and sm.state in (
             State.FITTING, State.FITTED
         ):  # the sequencer vented this very cycle: latch its fault now and say so
-            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped",
-                        seq.vent_joint, "loop")
+            self._latch_sequencer_vent(seq)
             reason = f"a fault stopped the fit: {self._fault_text()}"
             self._emit("refused", req.source, reason, {"command": req.kind})
             return LoopReply(False, sm.state.value, reason)
@@ -802,8 +806,7 @@ class ControlLoop:
             # fault to latch whatever a caregiver asked for since — a RETRACT taken in the
             # cycle after the vent must not let the shield stow and fit again unacknowledged.
             # (A reset's own sequencer vents on purpose while RETRACTING: it never fitted.)
-            self._latch("sequencer_vent", seq.abort_reason or "the fit was stopped",
-                        seq.vent_joint, "loop")
+            self._latch_sequencer_vent(seq)
         elif state is State.RETRACTING:
             if seq is None or seq.phase is Phase.RETRACTED:
                 self._transition(Event.RETRACTED, "loop", now)
