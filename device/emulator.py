@@ -46,6 +46,10 @@ from device.sim.sensors import SENSOR_FAULTS
 from device.sim_board import SOFTWARE_CAPABILITIES, SOFTWARE_FIRMWARE
 
 SESSION_TIMEOUT_S = 1.0  #: no valid host frame for this long → the session ends (stop sending)
+#: a cycle that starts more than this many periods after the previous one is *late*: a host
+#: that waits 3 periods for a SENSOR frame (device/serial_board.py) would have declared the link
+#: lost. A real board has its own CPU; an emulator is a program the machine may deschedule.
+LATE_CYCLE_PERIODS = 3
 REPORTS_PER_S = 10  #: FAULT reports and COMMAND ACKs, each at most this many per second
 READ_CHUNK = 4096
 US_PER_S = 1_000_000
@@ -79,6 +83,8 @@ class EmulatorStats:
     suppressed: int  #: frames not put on the wire: silent, stalled or disconnected
     overflow: int  #: frames the pty could not take (the host does not read)
     rx_frame_errors: int  #: bad frames received from the host
+    late_cycles: int = 0  #: cycles that started > LATE_CYCLE_PERIODS periods after the last one
+    max_cycle_gap_ms: float = 0.0  #: the longest wall-clock time between two cycles' starts
 
 
 class Emulator:
@@ -123,6 +129,9 @@ class Emulator:
         self._thread: threading.Thread | None = None
         self._t0 = time.perf_counter()
         self._reopen_at: float | None = None
+        self._last_cycle_t: float | None = None  #: perf_counter at the last cycle's start
+        self._late_cycles = 0
+        self._max_gap_s = 0.0
 
     # -- lifecycle ---------------------------------------------------------------------------
     def open(self) -> str:
@@ -155,6 +164,7 @@ class Emulator:
         if self._master is None and self._reopen_at is None:
             self.open()
         self._t0 = time.perf_counter()
+        self._last_cycle_t = None  # the time between two run()s is no gap of the board's
         try:
             if self.config.speed is None:
                 self._run_fast()
@@ -247,13 +257,16 @@ class Emulator:
         return EmulatorStats(
             self._session, c["sensor"], c["commands"], c["ignored"], c["hellos"], c["acks"],
             c["faults"], c["suppressed"], c["overflow"], self._decoder.stats.frame_errors,
+            self._late_cycles, round(self._max_gap_s * 1e3, 3),
         )
 
     # -- the board cycle ---------------------------------------------------------------------
     def _run_paced(self, speed: float) -> None:
-        pacer = Pacer(self.plant.config.dt_s / speed)
+        period = self.plant.config.dt_s / speed
+        pacer = Pacer(period)
         pacer.start()
         while not self._stop.is_set():
+            self._time_cycle(period)
             self._cycle()
             pacer.wait()
 
@@ -268,8 +281,21 @@ class Emulator:
                     select.select([self._master], [], [], wait_s)
                 else:
                     time.sleep(wait_s)
+            self._time_cycle(period)
             self._cycle()
             deadline = time.perf_counter() + period
+
+    def _time_cycle(self, period_s: float) -> None:
+        """Count this cycle late if the machine kept the emulator from it (stats: late_cycles)."""
+        now = time.perf_counter()
+        last, self._last_cycle_t = self._last_cycle_t, now
+        if last is None:
+            return
+        gap = now - last
+        if gap > self._max_gap_s:
+            self._max_gap_s = gap
+        if gap > LATE_CYCLE_PERIODS * period_s:
+            self._late_cycles += 1
 
     def _now_us(self) -> int:
         """The board clock for the logic: the wall clock when paced, the plant's when fast."""

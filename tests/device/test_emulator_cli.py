@@ -12,6 +12,7 @@ import select
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -125,6 +126,35 @@ def test_host_reconnects_after_the_emulator_restarts_but_control_stays_off(
         board.close()
     second.send_signal(signal.SIGINT)
     assert second.wait(timeout=10) == 0
+
+
+def test_a_stall_of_the_emulator_itself_is_counted(spawn: Spawn, tmp_path: Path) -> None:
+    """The machine, not a fault injection, keeps the emulator from running (SIGSTOP for 60 ms):
+    its status says so — late_cycles and max_cycle_gap_ms — so that a test can tell a link
+    loss the emulated board caused by stalling (a real board has its own CPU) from one the host
+    caused."""
+    ctl = str(tmp_path / "ctl")
+    proc, _ = spawn("--fast", "--control", ctl)
+
+    def status() -> dict[str, float]:
+        data: dict[str, float] = json.loads(send_control(ctl, "status")[3:])
+        return data
+
+    end = time.monotonic() + 5.0
+    while not status()["max_cycle_gap_ms"] and time.monotonic() < end:
+        time.sleep(0.01)  # until the board has cycled twice: the stop falls between two cycles
+    before = status()
+    proc.send_signal(signal.SIGSTOP)
+    try:
+        time.sleep(0.06)
+    finally:
+        proc.send_signal(signal.SIGCONT)
+    end = time.monotonic() + 5.0
+    while status()["late_cycles"] == before["late_cycles"] and time.monotonic() < end:
+        time.sleep(0.01)
+    after = status()
+    assert after["late_cycles"] >= before["late_cycles"] + 1, after
+    assert after["max_cycle_gap_ms"] >= 55.0, after
 
 
 def test_cli_arguments(capsys: pytest.CaptureFixture[str]) -> None:
