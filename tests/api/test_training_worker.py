@@ -14,12 +14,20 @@ import sys
 import time
 from pathlib import Path
 
+import httpx
 import pytest
 
 from tests.api.server import login, service_process
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="reads /proc; PR_SET_PDEATHSIG")
 COMPARE = {"patient": "person2", "hold_s": 0.5}
+#: a comparison starts a fresh worker process (~2 s here); as the UI, wait longer than login's 10 s
+COMPARE_TIMEOUT_S = 60.0
+
+
+def compare(c: httpx.Client, csrf: dict[str, str]) -> httpx.Response:
+    return c.post("/api/v1/training/compare", json=COMPARE, headers=csrf,
+                  timeout=COMPARE_TIMEOUT_S)
 
 
 def _children(pid: int) -> list[int]:
@@ -63,7 +71,8 @@ def _gone(pids: list[int], timeout_s: float) -> list[int]:
 def test_the_comparison_worker_dies_with_the_service(tmp_path: Path, stop: signal.Signals) -> None:
     with service_process(tmp_path / "data") as (base, proc):
         c, csrf = login(base)
-        r = c.post("/api/v1/training/compare", json=COMPARE, headers=csrf)
+        with c:
+            r = compare(c, csrf)
         assert r.status_code == 200, r.text
         workers = _children(proc.pid)
         assert workers, "the comparison ran in no worker process"
@@ -84,13 +93,14 @@ def test_the_comparison_worker_dies_with_the_service(tmp_path: Path, stop: signa
 def test_a_dead_worker_is_replaced_on_the_next_comparison(tmp_path: Path) -> None:
     with service_process(tmp_path / "data") as (base, proc):
         c, csrf = login(base)
-        assert c.post("/api/v1/training/compare", json=COMPARE, headers=csrf).status_code == 200
-        workers = [pid for pid in _children(proc.pid)
-                   if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
-        assert len(workers) == 1, workers
-        os.kill(workers[0], signal.SIGKILL)  # out of memory, say
-        assert not _gone(workers, 5.0)
-        r = c.post("/api/v1/training/compare", json=COMPARE, headers=csrf)
-        assert r.status_code == 200, r.text
-        assert [x["strategy"] for x in r.json()["runs"]] == ["cic", "avic", "favic"]
-        assert proc.poll() is None  # the service itself never noticed
+        with c:
+            assert compare(c, csrf).status_code == 200
+            workers = [pid for pid in _children(proc.pid)
+                       if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+            assert len(workers) == 1, workers
+            os.kill(workers[0], signal.SIGKILL)  # out of memory, say
+            assert not _gone(workers, 5.0)
+            r = compare(c, csrf)
+            assert r.status_code == 200, r.text
+            assert [x["strategy"] for x in r.json()["runs"]] == ["cic", "avic", "favic"]
+            assert proc.poll() is None  # the service itself never noticed

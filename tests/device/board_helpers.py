@@ -26,7 +26,10 @@ class Host:
         self.seq = 0
         self.cycle = 0
         self.frames: list[tuple[int, SensorFrame]] = []  #: (cycle, frame)
-        self.pacer = Pacer(PERIOD_S)
+        # Late by more than a period, skip the missed deadlines as the real loop does
+        # (backend/service/timing.py) rather than run them back to back: three back-to-back
+        # reads find no new frame and the host would declare a steady link lost.
+        self.pacer = Pacer(PERIOD_S, max_catchup_s=PERIOD_S)
         self.pacer.start()
 
     def run(

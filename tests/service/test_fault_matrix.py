@@ -1,7 +1,9 @@
 """The fault matrix at the control loop (issue 8): each fault injected into the simulated
 board during a fit, what must happen, and within how many 5 ms cycles (loop time, so the
-bound holds on a busy machine too). Slack: the fault is injected from the test thread at some
-point within a cycle, so every bound allows 2 cycles more than the rule itself.
+bound holds on a busy machine too). The fault is injected in the loop's own thread, in its
+board write (where the plant steps), so the loop time of the injection is exact — a test thread
+the machine held off between reading the time and injecting would charge its delay to the
+loop. Every bound allows 2 cycles more than the rule itself.
 
 | fault | must happen | within |
 |---|---|---|
@@ -24,6 +26,7 @@ from collections.abc import Callable, Iterator
 import pytest
 
 from backend.service.loop import ControlLoop, LoopConfig
+from device.frames import CommandFrame
 from device.sim.patients import get_patient
 from device.sim.plant import PlantConfig
 from device.sim_board import SimBoard
@@ -74,14 +77,36 @@ def fitting() -> Iterator[tuple[ControlLoop, SimBoard]]:
         loop.stop()
 
 
+def inject_at_the_next_write(
+    loop: ControlLoop, board: SimBoard, inject: Callable[[SimBoard], None],
+    monkeypatch: pytest.MonkeyPatch,
+) -> float:
+    """Run ``inject`` in the loop's thread just before its next board write; return the loop
+    time (s) of that cycle."""
+    at: list[float] = []
+    write = board.write
+
+    def inject_then_write(cmd: CommandFrame) -> None:
+        if not at:
+            inject(board)
+            at.append(loop._loop_t())
+        write(cmd)
+
+    monkeypatch.setattr(board, "write", inject_then_write)
+    end = time.monotonic() + 2.0
+    while not at and time.monotonic() < end:
+        time.sleep(0.001)
+    assert at, "the loop wrote nothing for 2 s"
+    return at[0]
+
+
 @pytest.mark.parametrize(("name", "inject", "cycles"), FAULTS, ids=[f[0] for f in FAULTS])
 def test_fault_during_a_fit(
     fitting: tuple[ControlLoop, SimBoard], name: str, inject: Callable[[SimBoard], None],
-    cycles: int,
+    cycles: int, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     loop, board = fitting
-    t_inject = loop.snapshot.t_s
-    inject(board)
+    t_inject = inject_at_the_next_write(loop, board, inject, monkeypatch)
     wait_state(loop, "fault", 2.0)
     faults = [e for e in loop.events.read(0)[0] if e.kind == "fault"]
     assert faults, "no fault event"

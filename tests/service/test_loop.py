@@ -76,9 +76,12 @@ def kinds(loop: ControlLoop) -> list[str]:
 
 
 def test_starts_stowed_with_control_on(loop: ControlLoop) -> None:
-    wait_state(loop, "stowed", 1.0)
-    time.sleep(0.1)
-    assert not loop.snapshot.board_needs_ack
+    # a new Snapshot says "stowed" before the first cycle: wait for cycles, not for the word
+    end = time.monotonic() + 2.0
+    while (loop.snapshot.cycles == 0 or loop.snapshot.board_needs_ack) and time.monotonic() < end:
+        time.sleep(0.01)
+    assert loop.snapshot.cycles > 0 and loop.snapshot.state == "stowed", loop.snapshot
+    assert not loop.snapshot.board_needs_ack  # control came on by itself: nobody acknowledged
     assert loop.snapshot.fault is None
     assert "loop" in kinds(loop)
 

@@ -119,7 +119,11 @@ def test_first_start_fit_and_history(browser: Browser, service: Service, shots: 
     assert stats["draws"] > 20 and stats["samples"] > 500, stats
     page.wait_for_timeout(1000)
     later: dict[str, Any] = page.evaluate("({...window.__shieldcareLive})")
-    assert later["samples"] - stats["samples"] >= 150, (stats, later)  # the full 200 Hz
+    # the full 200 Hz, counted between the two frames that counted them (a loaded browser's
+    # frames come late)
+    span_s = (later["at"] - stats["at"]) / 1000.0
+    assert span_s > 0.5, (stats, later)
+    assert (later["samples"] - stats["samples"]) / span_s >= 150, (stats, later)
     heads = [page.locator(f"#joint-{j}-status").inner_text() for j in range(1, 5)]
     for text in heads:
         force = float(re.search(r"([\d.]+) N", text).group(1))  # type: ignore[union-attr]

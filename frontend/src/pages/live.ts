@@ -16,7 +16,11 @@ import { COL_T, COL_TARGET } from "../live";
 import { firedWords } from "../training";
 import { bandLegend, ShieldView } from "../shield";
 
-interface DrawStats { frames: number; draws: number; samples: number; lost: number; since: number }
+/** For the browser tests: ``samples`` and ``lost`` as counted at the animation frame of time
+ * ``at`` (ms, performance.now()): a rate from two of them does not depend on how late frames are. */
+interface DrawStats {
+  frames: number; draws: number; samples: number; lost: number; since: number; at: number;
+}
 
 declare global {
   interface Window { __shieldcareLive?: DrawStats }
@@ -317,7 +321,9 @@ export const livePage: Page = (root, ctx) => {
   drawEvents();
 
   // -- animation frames: draw what arrived since the last frame -------------------------------
-  const stats: DrawStats = { frames: 0, draws: 0, samples: 0, lost: 0, since: performance.now() };
+  const stats: DrawStats = {
+    frames: 0, draws: 0, samples: 0, lost: 0, since: performance.now(), at: performance.now(),
+  };
   window.__shieldcareLive = stats;
   let lastTotal = -1;
   let lastHeads = 0;
@@ -327,6 +333,7 @@ export const livePage: Page = (root, ctx) => {
     stats.frames++;
     stats.samples = feed.received;
     stats.lost = feed.lost;
+    stats.at = performance.now();
     const ring = feed.ring;
     if (ring.total === lastTotal) return;
     lastTotal = ring.total;
