@@ -48,6 +48,7 @@ def test_the_probe_sees_the_machine_stop(tmp_path: Path) -> None:
         os.kill(probe.pid, signal.SIGSTOP)  # as a hypervisor would: every thread, at once
         sent = time.monotonic()  # this thread may itself be held off between the two readings
         time.sleep(0.05)
+        resumed = time.monotonic()
         os.kill(probe.pid, signal.SIGCONT)
         time.sleep(0.2)
     finally:
@@ -57,6 +58,8 @@ def test_the_probe_sees_the_machine_stop(tmp_path: Path) -> None:
     assert len(cpus) == os.cpu_count() and all(c["wakeups"] > 200 for c in cpus)
     seen = [s for s in report["stalls"] if s[2] >= 40.0]  # ~50 ms, on the probe's clock
     assert {s[0] for s in seen} == {c["cpu"] for c in cpus}  # every CPU's thread saw it
-    # when it happened: the deadline it missed lies between the two readings (± its period)
-    assert all(stopped - 0.002 <= at <= sent + 0.002 for _, at, _ in seen), (stopped, sent, seen)
+    # when it happened: each stall (from the deadline it missed to its late wake-up) spans the
+    # stop — begun by the time SIGSTOP was sent, not over before SIGCONT
+    assert all(at <= sent + 0.002 and at + late / 1e3 >= resumed for _, at, late in seen), (
+        stopped, sent, resumed, seen)
     assert all(c["max_ms"] >= 40.0 and c["over_5ms"] >= 1 for c in cpus)

@@ -84,12 +84,18 @@ def inject_at_the_next_write(
     """Run ``inject`` in the loop's thread just before its next board write; return the loop
     time (s) of that cycle."""
     at: list[float] = []
+    failed: list[Exception] = []
     write = board.write
 
     def inject_then_write(cmd: CommandFrame) -> None:
         if not at:
-            inject(board)
-            at.append(loop._loop_t())
+            t = loop._loop_t()
+            try:
+                inject(board)
+            except Exception as exc:  # for the test thread: the loop must not die of it
+                failed.append(exc)
+            finally:
+                at.append(t)  # last: the test thread reads ``failed`` once it sees this
         write(cmd)
 
     monkeypatch.setattr(board, "write", inject_then_write)
@@ -97,6 +103,8 @@ def inject_at_the_next_write(
     while not at and time.monotonic() < end:
         time.sleep(0.001)
     assert at, "the loop wrote nothing for 2 s"
+    if failed:
+        raise failed[0]
     return at[0]
 
 

@@ -111,6 +111,12 @@ def _check_prerequisites() -> None:
     if not (DIST / "index.html").is_file():
         pytest.fail(f"the UI is not built ({DIST} has no index.html): run `make test`, or "
                     "`npm ci && npm run build` in frontend/", pytrace=False)
+    built = (DIST / "index.html").stat().st_mtime
+    newer = [p for p in (DIST.parent / "src").rglob("*")
+             if p.is_file() and p.stat().st_mtime > built]
+    if newer:
+        pytest.fail(f"the UI build is older than {newer[0]}: run `make ui` (make test does)",
+                    pytrace=False)
     if not CHROMIUM.exists():
         pytest.fail(f"{CHROMIUM} is missing: `make test` installs it (apt-get install -y "
                     "chromium)", pytrace=False)
