@@ -71,8 +71,10 @@ def _gone(pids: list[int], timeout_s: float) -> list[int]:
 def test_the_comparison_worker_dies_with_the_service(tmp_path: Path, stop: signal.Signals) -> None:
     with service_process(tmp_path / "data") as (base, proc):
         c, csrf = login(base)
-        with c:
+        try:
             r = compare(c, csrf)
+        finally:
+            c.close()
         assert r.status_code == 200, r.text
         workers = _children(proc.pid)
         assert workers, "the comparison ran in no worker process"
@@ -93,7 +95,7 @@ def test_the_comparison_worker_dies_with_the_service(tmp_path: Path, stop: signa
 def test_a_dead_worker_is_replaced_on_the_next_comparison(tmp_path: Path) -> None:
     with service_process(tmp_path / "data") as (base, proc):
         c, csrf = login(base)
-        with c:
+        try:
             assert compare(c, csrf).status_code == 200
             workers = [pid for pid in _children(proc.pid)
                        if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
@@ -104,3 +106,5 @@ def test_a_dead_worker_is_replaced_on_the_next_comparison(tmp_path: Path) -> Non
             assert r.status_code == 200, r.text
             assert [x["strategy"] for x in r.json()["runs"]] == ["cic", "avic", "favic"]
             assert proc.poll() is None  # the service itself never noticed
+        finally:
+            c.close()
