@@ -53,6 +53,18 @@ def wait_state(loop: ControlLoop, state: str, timeout_s: float) -> None:
     raise AssertionError(f"not {state} after {timeout_s} s: {loop.snapshot}")
 
 
+def ready(loop: ControlLoop, timeout_s: float = 3.0) -> None:
+    """Until the loop has cycled, stowed, and the board confirmed the start-up acknowledgement
+    (a new Snapshot says "stowed" before the first cycle)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        snap = loop.snapshot
+        if snap.cycles > 0 and snap.state == "stowed" and not snap.board_needs_ack:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"not ready after {timeout_s} s: {loop.snapshot}")
+
+
 def start_fit(loop: ControlLoop, raised_within_s: float = 5.0) -> None:
     """Hatch open, raise, wait until raised, fit to 6 N (each command accepted)."""
     assert cmd(loop, "hatch", open=True).ok
@@ -76,12 +88,7 @@ def kinds(loop: ControlLoop) -> list[str]:
 
 
 def test_starts_stowed_with_control_on(loop: ControlLoop) -> None:
-    # a new Snapshot says "stowed" before the first cycle: wait for cycles, not for the word
-    end = time.monotonic() + 2.0
-    while (loop.snapshot.cycles == 0 or loop.snapshot.board_needs_ack) and time.monotonic() < end:
-        time.sleep(0.01)
-    assert loop.snapshot.cycles > 0 and loop.snapshot.state == "stowed", loop.snapshot
-    assert not loop.snapshot.board_needs_ack  # control came on by itself: nobody acknowledged
+    ready(loop)  # control came on by itself: nobody acknowledged
     assert loop.snapshot.fault is None
     assert "loop" in kinds(loop)
 

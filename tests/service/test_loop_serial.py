@@ -27,7 +27,7 @@ from device.emulator_control import send_control
 from device.frames import Status
 from device.serial_board import SerialBoard
 from device.sim.patients import get_patient
-from tests.service.test_loop import cmd, fit_to_joint_2, wait_state
+from tests.service.test_loop import cmd, fit_to_joint_2, ready, wait_state
 
 
 class EmulatorProcess:
@@ -99,18 +99,6 @@ class HostStalls:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join()
-
-
-def ready(loop: ControlLoop, timeout_s: float = 3.0) -> None:
-    """Until the loop has cycled, stowed, and the board confirmed the start-up acknowledgement
-    (a new Snapshot says "stowed" before the first cycle)."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        snap = loop.snapshot
-        if snap.cycles > 0 and snap.state == "stowed" and not snap.board_needs_ack:
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"not ready after {timeout_s} s: {loop.snapshot}")
 
 
 Scenario = Callable[[ControlLoop, EmulatorProcess], None]
